@@ -1,0 +1,34 @@
+"""Controller settings (the geometric SE(3) law of Lee, Leok & McClamroch 2010)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Gains of the SE(3) law; defaults are the Pegasus Iris example's (DESIGN.md section 4).
+
+    ``flatness_feedforward``: Omega_d and its derivative from the reference jerk and snap.
+    ``drag_feedforward``: cancel the known body drag at the reference velocity.
+    """
+
+    k_position: float = 10.0
+    k_velocity: float = 8.5
+    k_attitude: float = 3.5
+    k_angular_rate: float = 0.5
+    flatness_feedforward: bool = True
+    drag_feedforward: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("k_position", "k_velocity", "k_attitude", "k_angular_rate"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"controller gain {name} must be a positive finite number, not {value!r}")
+
+    def array(self) -> np.ndarray:
+        """[k_x, k_v, k_R, k_Omega, flatness_ff, drag_ff] as floats for the compiled kernels."""
+        return np.array([self.k_position, self.k_velocity, self.k_attitude, self.k_angular_rate,
+                         float(self.flatness_feedforward), float(self.drag_feedforward)])

@@ -1,0 +1,1 @@
+"""Dynamics: the 6-DoF rigid body with rotor thrusts, and the physics back-end interface."""

@@ -1,0 +1,71 @@
+"""Barrier functions on relative kinematics, as pure compiled functions.
+
+Every barrier here reduces to one condition that is affine in the relative acceleration:
+    g . a_rel + c0 >= 0
+which the row builders turn into a linear inequality on the decision variable.
+
+Collision cone (Tayal et al. 2023; seed eq. 20), for p_rel = c - q, v_rel = c' - q':
+    h = p_rel . v_rel + |v_rel| sqrt(|p_rel|^2 - r^2)
+    condition h' + kappa h >= 0  ->  g = dh/dv_rel,  c0 = dh/dp_rel . v_rel + kappa h
+|v_rel| is smoothed as sqrt(|v_rel|^2 + eps^2) so the gradient exists at v_rel = 0.
+
+Distance, second order (HOCBF): h0 = |p_rel|^2 - r^2, psi1 = h0' + kappa h0,
+    condition psi1' + kappa psi1 >= 0 -> g = 2 p_rel, c0 = 2|v_rel|^2 + 4 kappa p_rel.v_rel + kappa^2 h0
+
+Inside the safe radius (|p_rel| <= r) h is undefined; both barriers switch to an escape
+condition on the separation d = |p_rel|: d'' >= kappa (v_escape - d'), which drives the
+separation rate up to v_escape.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from quadcbf.math3d import dot3, norm3
+
+
+@njit(cache=True)
+def collision_cone(p_rel, v_rel, r, eps):
+    """h, dh/dp_rel, dh/dv_rel of the collision-cone barrier (requires |p_rel| > r)."""
+    s = np.sqrt(dot3(p_rel, p_rel) - r * r)
+    vn = np.sqrt(dot3(v_rel, v_rel) + eps * eps)
+    h = dot3(p_rel, v_rel) + vn * s
+    dh_dp = v_rel + (vn / s) * p_rel
+    dh_dv = p_rel + (s / vn) * v_rel
+    return h, dh_dp, dh_dv
+
+
+@njit(cache=True)
+def cone_condition(p_rel, v_rel, r, kappa, eps):
+    """(h, g, c0) of the collision-cone condition g . a_rel + c0 >= 0."""
+    h, dh_dp, dh_dv = collision_cone(p_rel, v_rel, r, eps)
+    return h, dh_dv, dot3(dh_dp, v_rel) + kappa * h
+
+
+@njit(cache=True)
+def distance_condition(p_rel, v_rel, r, kappa):
+    """(h0, g, c0) of the second-order distance condition g . a_rel + c0 >= 0."""
+    h0 = dot3(p_rel, p_rel) - r * r
+    pv = dot3(p_rel, v_rel)
+    return h0, 2.0 * p_rel, 2.0 * dot3(v_rel, v_rel) + 4.0 * kappa * pv + kappa * kappa * h0
+
+
+@njit(cache=True)
+def escape_condition(p_rel, v_rel, direction, kappa, v_escape):
+    """(d - 0 placeholder h, g, c0) of d'' >= kappa (v_escape - d'), with d' = direction . v_rel.
+
+    ``direction`` is the unit vector from the vehicle towards the obstacle's nearest axis point.
+    The returned h is the separation rate minus v_escape (negative while escaping).
+    """
+    rate = dot3(direction, v_rel)
+    return rate - v_escape, direction.copy(), kappa * (rate - v_escape)
+
+
+@njit(cache=True)
+def unit_or_fallback(p, fallback):
+    """p/|p|, or the (unit) fallback when p is too short to have a direction."""
+    n = norm3(p)
+    if n < 1e-9:
+        return fallback.copy()
+    return p / n

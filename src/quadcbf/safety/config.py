@@ -1,0 +1,38 @@
+"""Settings of the safety filter ([safety] in a scenario file)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+FILTERS = ("none", "c3bf", "c3bf-rotor", "distance")
+SOLVERS = ("active-set", "osqp")
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Filter choice and its parameters (SI units).
+
+    kappa: class-K gain of the CBF condition h' + kappa h >= 0 (1/s).
+    margin_m: added to obstacle radius plus vehicle radius to form the safe radius.
+    v_max_m_s: per-axis bound on the commanded velocity (velocity-level filters).
+    offset_l_m: offset of the constrained point q = p + l R e3 (rotor-level filter).
+    solver: "active-set" (our exact dense solver, the default) or "osqp".
+    """
+
+    filter: str = "c3bf"
+    kappa: float = 1.0
+    margin_m: float = 0.1
+    v_max_m_s: float = 10.0
+    offset_l_m: float = 0.1
+    solver: str = "active-set"
+
+    def __post_init__(self) -> None:
+        if self.filter not in FILTERS:
+            raise ValueError(f"unknown filter {self.filter!r}; choose from {', '.join(FILTERS)}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"unknown solver {self.solver!r}; choose from {', '.join(SOLVERS)}")
+        for name in ("kappa", "v_max_m_s", "offset_l_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"safety.{name} must be positive")
+        if not self.margin_m >= 0:
+            raise ValueError("safety.margin_m must be >= 0")

@@ -1,0 +1,129 @@
+"""The compiled safety-filter step: rows built, QP solved, hard cases handled, outcome reported.
+
+Hard cases (each reported per step through the returned flags):
+- infeasible rows: the QP solver relaxes every row with one heavily penalised slack and returns
+  the least-violating command (never the nominal command, never NaN); status 1;
+- inside a safe radius: that obstacle's row becomes an escape condition (barriers.py);
+- head-on deadlock (velocity level): when the filter blocks progress, i.e. the safe command
+  keeps less than STALL_RATIO of a nominal speed above STALL_MIN_SPEED_M_S, the nominal is
+  re-solved with a lateral bias of TIE_BREAK_GAIN |v_nom| towards the vehicle's right of the
+  blocking obstacle (direction p_rel x e3, or p_rel x e1 for an obstacle straight above or
+  below). The cone then opens on that side and the vehicle passes by the right.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from quadcbf.math3d import cross, norm3
+from quadcbf.safety.qp import solve_projection_qp
+from quadcbf.safety.relative import relative_state
+from quadcbf.safety.rows import KIND_C3BF_ROTOR, rotor_rows, velocity_rows
+
+STALL_MIN_SPEED_M_S = 0.2
+STALL_RATIO = 0.25
+TIE_BREAK_GAIN = 0.5
+ACTIVE_TOL = 1e-7
+
+STATUS_OK, STATUS_INFEASIBLE = 0, 1
+FLAG_CHANGED, FLAG_INFEASIBLE, FLAG_TIE_BREAK, FLAG_INSIDE = 0, 1, 2, 3
+N_FLAGS = 4
+
+
+class FilterParams(NamedTuple):
+    """Safety settings in the flat form the compiled kernels take."""
+
+    kind: int
+    kappa: float
+    safe_extra_m: float  # vehicle radius + margin, added to every obstacle radius
+    v_max_m_s: float
+    offset_l_m: float
+    slack_weight: float
+
+
+@njit(cache=True)
+def right_of(p_rel):
+    """Unit vector to the right of the line of sight p_rel (deadlock tie-break direction)."""
+    d = cross(p_rel, np.array([0.0, 0.0, 1.0]))
+    if norm3(d) < 1e-6 * max(norm3(p_rel), 1e-9):
+        d = cross(p_rel, np.array([1.0, 0.0, 0.0]))
+    n = norm3(d)
+    if n < 1e-12:
+        return np.array([0.0, -1.0, 0.0])
+    return d / n
+
+
+@njit(cache=True)
+def is_stalled(u, w_nom):
+    speed = norm3(w_nom)
+    return speed > STALL_MIN_SPEED_M_S and norm3(u) < STALL_RATIO * speed
+
+
+@njit(cache=True)
+def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, safe_extra_m):
+    """The nominal biased to the right of the nearest obstacle whose row is active at u."""
+    best = -1
+    best_gap = np.inf
+    for i in range(G.shape[0]):
+        if G[i] @ u >= b[i] - 1e-6:
+            p_rel, v_rel, P, r_ob = relative_state(x[0:3], x[3:6], obstacles[i], t)
+            gap = norm3(p_rel) - r_ob - safe_extra_m
+            if gap < best_gap:
+                best_gap, best = gap, i
+    if best < 0:
+        return w_nom.copy(), False
+    p_rel, v_rel, P, r_ob = relative_state(x[0:3], x[3:6], obstacles[best], t)
+    return w_nom + TIE_BREAK_GAIN * norm3(w_nom) * right_of(p_rel), True
+
+
+@njit(cache=True)
+def mark_outcome(G, b, w, w_nom, inside, status, tie, active_out, flags_out):
+    for i in range(G.shape[0]):
+        active_out[i] = G[i] @ w >= b[i] - ACTIVE_TOL
+    flags_out[FLAG_CHANGED] = 1.0 if np.max(np.abs(w - w_nom)) > 1e-12 else 0.0
+    flags_out[FLAG_INFEASIBLE] = 1.0 if status == STATUS_INFEASIBLE else 0.0
+    flags_out[FLAG_TIE_BREAK] = 1.0 if tie else 0.0
+    flags_out[FLAG_INSIDE] = 1.0 if np.any(inside) else 0.0
+
+
+@njit(cache=True)
+def velocity_filter(x, t, v_nom, a_d, obstacles, fp, kv_over_m, h_out, active_out, flags_out):
+    """Safe commanded velocity for a nominal one; writes h, active rows and flags in place.
+
+    Returns (u, slack).
+    """
+    G, b, h, inside = velocity_rows(x, t, a_d, obstacles, fp.kind, fp.kappa, fp.safe_extra_m, kv_over_m)
+    h_out[:] = h
+    lo = np.full(3, -fp.v_max_m_s)
+    hi = np.full(3, fp.v_max_m_s)
+    u, status, slack = solve_projection_qp(v_nom, G, b, lo, hi, fp.slack_weight)
+    tie = False
+    if is_stalled(u, v_nom):
+        biased, tie = tie_break_nominal(x, t, v_nom, G, u, b, obstacles, fp.safe_extra_m)
+        if tie:
+            u, status, slack = solve_projection_qp(biased, G, b, lo, hi, fp.slack_weight)
+    mark_outcome(G, b, u, v_nom, inside, status, tie, active_out, flags_out)
+    return u, slack
+
+
+@njit(cache=True)
+def rotor_filter(x, t, thrusts_nom, obstacles, fp, veh, h_out, active_out, flags_out):
+    """Safe rotor thrusts (N) for nominal ones; the offset point's radius grows by l.
+
+    Returns (thrusts, slack).
+    """
+    G, b, h, inside = rotor_rows(x, t, obstacles, fp.kappa, fp.safe_extra_m + fp.offset_l_m,
+                                 fp.offset_l_m, veh)
+    h_out[:] = h
+    lo = np.full(4, veh.thrust_coefficient * veh.rotor_speed_min_rad_s**2)
+    hi = np.full(4, veh.thrust_coefficient * veh.rotor_speed_max_rad_s**2)
+    f, status, slack = solve_projection_qp(thrusts_nom, G, b, lo, hi, fp.slack_weight)
+    mark_outcome(G, b, f, thrusts_nom, inside, status, False, active_out, flags_out)
+    return f, slack
+
+
+def is_rotor_level(kind: int) -> bool:
+    return kind == KIND_C3BF_ROTOR

@@ -1,0 +1,306 @@
+"""Exact dual active-set solver for the safety filter's tiny projection QP (numba, njit-callable).
+
+The filter solves, every control step,
+
+    min |x - x_nom|^2   s.t.   G x <= b,   lo <= x <= hi,
+
+with n = 3 or 4 variables and a handful of rows. The Hessian is the identity, so the unconstrained
+minimiser is x_nom and the Goldfarb-Idnani dual method starts there with an empty active set: a
+feasible x_nom is returned untouched after one scan of the rows. See `solve_projection_qp`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+STATUS_SOLVED = 0
+"""Hard problem feasible; x is its exact optimum (slack 0)."""
+STATUS_RELAXED = 1
+"""Hard problem infeasible; x is the optimum of the slack-relaxed problem (slack > 0 in general)."""
+STATUS_MAX_ITER = 2
+"""Iteration cap hit (numerical pathology, never seen in tests); x is the last iterate clipped to the box."""
+
+TOL_FEAS = 1e-12
+"""Relative feasibility tolerance: a unit row is violated if a.x - b > TOL_FEAS (S + sum_j |a_j x_j|)."""
+TOL_DEP = 1e-10
+"""A new unit row whose component orthogonal to the active normals is below this is treated as dependent."""
+
+DEFAULT_SLACK_WEIGHT = 1e6
+"""Default slack weight w (the reasoning is in qp_solvers.DEFAULT_SLACK_WEIGHT's docstring)."""
+
+
+@njit(cache=True)
+def _qr_rebuild(A, act, k, nv, Q, R) -> None:
+    """Orthonormalise the active unit rows A[act[:k]] (Gram-Schmidt twice): a_act[j] = sum_i R[i,j] Q[i]."""
+    for j in range(k):
+        row = act[j]
+        for c in range(nv):
+            Q[j, c] = A[row, c]
+        for i in range(j + 1):
+            R[i, j] = 0.0
+        for _ in range(2):
+            for i in range(j):
+                s = 0.0
+                for c in range(nv):
+                    s += Q[i, c] * Q[j, c]
+                R[i, j] += s
+                for c in range(nv):
+                    Q[j, c] -= s * Q[i, c]
+        nrm = 0.0
+        for c in range(nv):
+            nrm += Q[j, c] * Q[j, c]
+        nrm = np.sqrt(nrm)
+        R[j, j] = nrm
+        for c in range(nv):
+            Q[j, c] /= nrm
+
+
+@njit(cache=True)
+def _dual_active_set(x0, A, bb, use, nr, nv, scale, maxit, x, Q, R, act, u, d, r, z):
+    """Goldfarb-Idnani dual active-set projection of x0 onto {y: A[i] y <= bb[i] for used rows i}.
+
+    Rows must be unit-normalised. Returns (code, iterations): 0 optimal, 1 infeasible, 2 cap hit.
+    x holds the final primal iterate; the multipliers of the k active rows act[:k] are u[:k].
+    """
+    for c in range(nv):
+        x[c] = x0[c]
+    k = 0
+    it = 0
+    while True:
+        # Most violated inactive row (rows are unit: the violation is a Euclidean distance).
+        p = -1
+        worst = 0.0
+        for i in range(nr):
+            if not use[i]:
+                continue
+            is_act = False
+            for j in range(k):
+                if act[j] == i:
+                    is_act = True
+                    break
+            if is_act:
+                continue
+            ax = 0.0
+            mag = 0.0
+            for c in range(nv):
+                t = A[i, c] * x[c]
+                ax += t
+                mag += abs(t)
+            v = ax - bb[i]
+            if v > TOL_FEAS * (scale + mag) and v > worst:
+                worst = v
+                p = i
+        if p < 0:
+            return 0, it
+        up = 0.0
+        while True:
+            if it >= maxit:
+                return 2, it
+            it += 1
+            # d = Q a_p (coordinates in the active span), z = a_p - Q^T d (orthogonal part), twice.
+            for c in range(nv):
+                z[c] = A[p, c]
+            for i in range(k):
+                d[i] = 0.0
+            for _ in range(2):
+                for i in range(k):
+                    s = 0.0
+                    for c in range(nv):
+                        s += Q[i, c] * z[c]
+                    d[i] += s
+                    for c in range(nv):
+                        z[c] -= s * Q[i, c]
+            zz = 0.0
+            for c in range(nv):
+                zz += z[c] * z[c]
+            moving = np.sqrt(zz) > TOL_DEP
+            # r = R^{-1} d: how the active multipliers must change per unit of u_p.
+            for i in range(k - 1, -1, -1):
+                s = d[i]
+                for j in range(i + 1, k):
+                    s -= R[i, j] * r[j]
+                r[i] = s / R[i, i]
+            # Dual (partial) step limit: first active multiplier to reach zero.
+            t1 = np.inf
+            drop = -1
+            for j in range(k):
+                if r[j] > 0.0:
+                    tj = u[j] / r[j]
+                    if tj < t1:
+                        t1 = tj
+                        drop = j
+            # Primal (full) step: makes row p active.
+            t2 = np.inf
+            if moving:
+                viol = -bb[p]
+                for c in range(nv):
+                    viol += A[p, c] * x[c]
+                t2 = max(viol, 0.0) / zz
+            if drop < 0 and not moving:
+                return 1, it  # a_p is in the active span and no multiplier can give way: inconsistent rows
+            t = min(t1, t2)
+            if moving:
+                for c in range(nv):
+                    x[c] -= t * z[c]
+            for j in range(k):
+                u[j] -= t * r[j]
+            up += t
+            if moving and t2 <= t1:
+                for i in range(k):
+                    R[i, k] = d[i]
+                nz = np.sqrt(zz)
+                R[k, k] = nz
+                for c in range(nv):
+                    Q[k, c] = z[c] / nz
+                act[k] = p
+                u[k] = up
+                k += 1
+                break
+            # Partial step: drop the blocking row and retry row p against the smaller active set.
+            for j in range(drop, k - 1):
+                act[j] = act[j + 1]
+                u[j] = u[j + 1]
+            k -= 1
+            _qr_rebuild(A, act, k, nv, Q, R)
+
+
+@njit(cache=True)
+def _unit_row(g, out) -> float:
+    """Copy g into out[:len(g)] scaled to unit norm (overflow-safe); returns the norm (0 for a zero row)."""
+    amax = 0.0
+    for c in range(g.shape[0]):
+        amax = max(amax, abs(g[c]))
+    if amax == 0.0:
+        return 0.0
+    s = 0.0
+    for c in range(g.shape[0]):
+        s += (g[c] / amax) ** 2
+    nrm = amax * np.sqrt(s)
+    for c in range(g.shape[0]):
+        out[c] = g[c] / nrm
+    return nrm
+
+
+@njit(cache=True)
+def _fill_box(lo, hi, n, nv, row0, A, bb, use) -> None:
+    """Rows row0.. row0+2n-1: x_j <= hi_j and -x_j <= -lo_j (skipped when the bound is infinite)."""
+    for j in range(n):
+        iu = row0 + 2 * j
+        il = iu + 1
+        for c in range(nv):
+            A[iu, c] = 0.0
+            A[il, c] = 0.0
+        A[iu, j] = 1.0
+        A[il, j] = -1.0
+        bb[iu] = hi[j]
+        bb[il] = -lo[j]
+        use[iu] = np.isfinite(hi[j])
+        use[il] = np.isfinite(lo[j])
+
+
+@njit(cache=True)
+def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
+    """Project x_nom onto {G x <= b, lo <= x <= hi}; relax G x <= b with one slack if that set is empty.
+
+    Returns (x, status, slack): status 0 (STATUS_SOLVED) = exact optimum of the hard problem, slack 0.0;
+    status 1 (STATUS_RELAXED) = hard problem infeasible, x and slack s >= 0 solve
+        min |x - x_nom|^2 + slack_weight s^2   s.t.   G x - s <= b,  lo <= x <= hi  (box hard);
+    status 2 (STATUS_MAX_ITER) = iteration cap hit (not observed), x = last iterate clipped to the box.
+    x is always finite (for finite inputs) and within [lo, hi] (it is clipped, which moves it by at most
+    the feasibility tolerance). A feasible x_nom is returned bitwise unchanged.
+
+    Algorithm: Goldfarb-Idnani dual active set with H = I. Start at x = x_nom with no active rows; add
+    the most violated row p, moving x along z (a_p projected orthogonally to the active normals) while
+    the active multipliers change by -t R^{-1} Q a_p; if a multiplier reaches zero first, drop that row
+    (partial step) and retry p. If a_p lies in the active span (|z| <= TOL_DEP for unit rows) and no
+    multiplier can decrease, the rows are inconsistent: the hard problem is infeasible. The box enters
+    as 2n unit rows. Rows are unit-normalised first, so parallel/duplicate rows are simply dependent
+    rows the method never adds together; a zero row with b_i >= 0 (or b_i = +inf, lo = -inf, hi = +inf)
+    is skipped, a zero row with b_i < 0 makes the hard problem infeasible. The relaxed problem is the
+    same projection in (x, s') with s' = sqrt(slack_weight) s, rows [G_i, -1/sqrt(w)] and s' >= 0; it
+    is always feasible because lo <= hi.
+
+    Tolerances: a unit row is violated when a.x - b > TOL_FEAS (S + sum_j |a_j x_j|), S = max of
+    |x_nom|, finite |lo|, |hi| and |b_i|/|G_i| (scale-invariant); dependency threshold TOL_DEP on |z|;
+    iteration cap 10 (rows + n) + 20. Inputs must be finite except b_i = +inf, lo_j = -inf, hi_j = +inf.
+    The slack is in the units of the rows as given (normalise rows upstream for a metric meaning).
+    """
+    n = x_nom.shape[0]
+    m = G.shape[0]
+    if b.shape[0] != m or lo.shape[0] != n or hi.shape[0] != n or (m > 0 and G.shape[1] != n):
+        raise ValueError("solve_projection_qp: inconsistent shapes")
+    if not (slack_weight > 0.0 and np.isfinite(slack_weight)):
+        raise ValueError("solve_projection_qp: slack_weight must be positive and finite")
+    nvm = n + 1
+    nrm_ = m + 2 * n + 1
+    A = np.zeros((nrm_, nvm))
+    bb = np.empty(nrm_)
+    use = np.empty(nrm_, dtype=np.bool_)
+    Q = np.empty((nvm, nvm))
+    R = np.empty((nvm, nvm))
+    act = np.empty(nvm, dtype=np.int64)
+    vec = np.empty((6, nvm))  # x0, x, u, d, r, z
+    x0 = vec[0]
+    x = vec[1]
+
+    scale = 0.0
+    for j in range(n):
+        x0[j] = x_nom[j]
+        scale = max(scale, abs(x_nom[j]))
+        if np.isfinite(lo[j]):
+            scale = max(scale, abs(lo[j]))
+        if np.isfinite(hi[j]):
+            scale = max(scale, abs(hi[j]))
+    x0[n] = 0.0
+
+    # Hard problem: unit rows of G, then the box.
+    hard_infeasible = False
+    for i in range(m):
+        nrm = _unit_row(G[i], A[i])
+        if nrm == 0.0:
+            use[i] = False
+            hard_infeasible = hard_infeasible or b[i] < 0.0
+            continue
+        bb[i] = b[i] / nrm
+        use[i] = bb[i] != np.inf
+        hard_infeasible = hard_infeasible or bb[i] == -np.inf
+        if use[i]:
+            scale = max(scale, abs(bb[i]))
+    _fill_box(lo, hi, n, n, m, A, bb, use)
+    nr = m + 2 * n
+    maxit = 10 * (nr + nvm) + 20
+    code = 1
+    if not hard_infeasible:
+        code, _ = _dual_active_set(x0, A, bb, use, nr, n, scale, maxit, x, Q, R, act, vec[2], vec[3],
+                                   vec[4], vec[5])
+    slack = 0.0
+    status = STATUS_SOLVED if code == 0 else STATUS_MAX_ITER
+    if code == 1:
+        # Relaxed problem in (x, s'), s' = sqrt(w) s: rows [G_i, -1/sqrt(w)] <= b_i, box, -s' <= 0.
+        isw = 1.0 / np.sqrt(slack_weight)
+        row = np.empty(nvm)
+        for i in range(m):
+            for c in range(n):
+                row[c] = G[i, c]
+            row[n] = -isw
+            nrm = _unit_row(row, A[i])
+            bb[i] = b[i] / nrm
+            zero_g = True
+            for c in range(n):
+                zero_g = zero_g and G[i, c] == 0.0
+            use[i] = b[i] != np.inf and not (zero_g and b[i] >= 0.0)  # else implied by s' >= 0
+        _fill_box(lo, hi, n, nvm, m, A, bb, use)
+        for c in range(nvm):
+            A[nr, c] = 0.0
+        A[nr, n] = -1.0
+        bb[nr] = 0.0
+        use[nr] = True
+        code, _ = _dual_active_set(x0, A, bb, use, nr + 1, nvm, scale, maxit, x, Q, R, act, vec[2],
+                                   vec[3], vec[4], vec[5])
+        status = STATUS_RELAXED if code != 2 else STATUS_MAX_ITER
+        slack = max(x[n], 0.0) * isw
+    out = np.empty(n)
+    for j in range(n):
+        out[j] = min(max(x[j], lo[j]), hi[j])
+    return out, status, slack

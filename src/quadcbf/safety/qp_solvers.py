@@ -1,0 +1,175 @@
+"""Pick the safety filter's projection-QP solver by name ("active-set" default, "osqp" as in the paper).
+
+Every solver answers the same question (see `quadcbf.safety.qp.solve_projection_qp`):
+
+    min |x - x_nom|^2  s.t.  G x <= b,  lo <= x <= hi          -> status 0, slack 0.0
+    if that is infeasible: min |x - x_nom|^2 + w s^2  s.t.  G x - s <= b, s >= 0, lo <= x <= hi
+                                                                -> status 1, slack s
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from quadcbf.safety.qp import DEFAULT_SLACK_WEIGHT as _W
+from quadcbf.safety.qp import STATUS_RELAXED, STATUS_SOLVED, solve_projection_qp
+
+DEFAULT_SLACK_WEIGHT: float = _W
+"""Default w = 1e6. At the relaxed optimum 2 w s equals the sum of the row multipliers, which are of the
+order of the command correction |x - x_nom| (m/s or N), so s exceeds the least possible violation only
+by ~|dx| / w ~ 1e-6..1e-5 row units: the answer is the least-violating command for any practical purpose.
+Much larger weights buy nothing and make the scaled slack column (1/sqrt(w) against unit rows) small
+enough to hurt conditioning; much smaller ones let the filter trade safety for tracking."""
+
+SOLVER_NAMES: tuple[str, ...] = ("active-set", "osqp")
+
+_OSQP_LEGACY = osqp.__version__.startswith("0.")
+_OSQP_SOLVED = 1  # status_val of "solved" in both the 0.6.x and 1.x interfaces
+_INF = 1e30  # OSQP's infinity
+
+
+class ProjectionSolver(Protocol):
+    """A solver of the filter's projection QP; `solve` returns (x, status, slack)."""
+
+    name: str
+
+    def solve(
+        self, x_nom: np.ndarray, G: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray, int, float]: ...
+
+
+def _f64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+class ActiveSetSolver:
+    """Our exact dual active-set solver (numba); the default. Call `solve_projection_qp` from njit code."""
+
+    name = "active-set"
+
+    def __init__(self, slack_weight: float = DEFAULT_SLACK_WEIGHT) -> None:
+        if not (slack_weight > 0 and np.isfinite(slack_weight)):
+            raise ValueError("slack_weight must be positive and finite")
+        self.slack_weight = float(slack_weight)
+
+    def solve(
+        self, x_nom: np.ndarray, G: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray, int, float]:
+        x_nom = _f64(x_nom)
+        G = _f64(G).reshape(-1, x_nom.shape[0])
+        x, status, slack = solve_projection_qp(x_nom, G, _f64(b), _f64(lo), _f64(hi), self.slack_weight)
+        return x, int(status), float(slack)
+
+
+class _OsqpProjection:
+    """One OSQP workspace for min 1/2 y^T diag(p) y + q^T y s.t. lc <= C y <= uc, ylo <= y <= yhi.
+
+    A = [C; I] is stored column by column as a fully dense pattern built directly from
+    (data, indices, indptr), so entries of C that happen to be 0 stay structural and later
+    `update(Ax=...)` calls remain valid for any C of the same shape.
+    """
+
+    def __init__(self, mc: int, pdiag: np.ndarray, settings: dict) -> None:
+        nv = pdiag.shape[0]
+        self.mc, self.nv, self._pdiag = mc, nv, pdiag
+        rows = np.concatenate([np.tile(np.arange(mc), (nv, 1)), (mc + np.arange(nv))[:, None]], axis=1)
+        self._indices = rows.ravel().astype(np.int64)
+        self._indptr = np.arange(nv + 1, dtype=np.int64) * (mc + 1)
+        self._data = np.zeros((nv, mc + 1))
+        self._data[:, mc] = 1.0
+        self._solver: osqp.OSQP | None = None
+        self._settings = settings
+
+    def solve(self, C: np.ndarray, uc: np.ndarray, q: np.ndarray, ylo: np.ndarray,
+              yhi: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Return (y, solved); rows are C y <= uc. First call sets up, later ones update + warm start."""
+        self._data[:, : self.mc] = C.T
+        l = np.concatenate([np.full(self.mc, -_INF), np.maximum(ylo, -_INF)])
+        u = np.minimum(np.concatenate([uc, yhi]), _INF)
+        if self._solver is None:
+            A = sp.csc_matrix((self._data.ravel(), self._indices, self._indptr),
+                              shape=(self.mc + self.nv, self.nv))
+            P = sp.diags(self._pdiag, format="csc")
+            self._solver = osqp.OSQP()
+            self._solver.setup(P, q, A, l, u, **self._settings)
+        else:
+            self._solver.update(q=q, l=l, u=u, Ax=self._data.ravel())
+        res = self._solver.solve() if _OSQP_LEGACY else self._solver.solve(raise_error=False)
+        y = np.array(res.x, dtype=np.float64, copy=True)
+        solved = res.info.status_val == _OSQP_SOLVED and bool(np.all(np.isfinite(y)))
+        return y, solved
+
+
+class OsqpSolver:
+    """The paper's solver: OSQP, set up once per (n, m) and warm-started with update + solve.
+
+    eps_abs = eps_rel = 1e-9 with polishing (60 refinement steps), so it agrees with the active-set
+    solver to ~1e-6 on well-scaled data (|x| ~ 1; eps_abs is absolute, so tiny-scale data is less exact).
+    A feasible x_nom (checked exactly, G x_nom <= b and lo <= x_nom <= hi) is returned without calling
+    OSQP: it is the exact optimum, and OSQP 1.x would print "Polishing not needed" to C stdout.
+    If OSQP does not report "solved" (primal infeasible, or not converged) the slack-relaxed problem is
+    solved with OSQP and status 1 is returned, as for active-set. The relaxed objective is divided by w,
+    min |x - x_nom|^2 / w + s^2 (same minimiser): with the raw weight w = 1e6 ADMM stalls for 1e4+
+    iterations; scaled, it converges in hundreds and polishing makes it exact.
+    """
+
+    name = "osqp"
+
+    def __init__(self, slack_weight: float = DEFAULT_SLACK_WEIGHT, eps: float = 1e-9,
+                 max_iter: int = 20000) -> None:
+        if not (slack_weight > 0 and np.isfinite(slack_weight)):
+            raise ValueError("slack_weight must be positive and finite")
+        self.slack_weight = float(slack_weight)
+        settings = {"eps_abs": eps, "eps_rel": eps, "eps_prim_inf": 1e-9, "eps_dual_inf": 1e-9,
+                    "max_iter": max_iter, "verbose": False, "polish_refine_iter": 60}
+        settings.update({"polish": True, "warm_start": True} if _OSQP_LEGACY else
+                        {"polishing": True, "warm_starting": True})
+        self._settings = settings
+        self._hard: _OsqpProjection | None = None
+        self._relaxed: _OsqpProjection | None = None
+
+    def _workspace(self, relaxed: bool, m: int, n: int) -> _OsqpProjection:
+        """The cached workspace for this kind and (n, m); a new one (new setup) when the shape changed."""
+        ws = self._relaxed if relaxed else self._hard
+        if ws is None or ws.mc != m or ws.nv != n + relaxed:
+            pdiag = np.append(np.full(n, 1.0 / self.slack_weight), 1.0) if relaxed else np.ones(n)
+            ws = _OsqpProjection(m, pdiag, self._settings)
+            if relaxed:
+                self._relaxed = ws
+            else:
+                self._hard = ws
+        return ws
+
+    def solve(
+        self, x_nom: np.ndarray, G: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray, int, float]:
+        x_nom, lo, hi, b = _f64(x_nom), _f64(lo), _f64(hi), _f64(b)
+        n = x_nom.shape[0]
+        G = _f64(G).reshape(-1, n)
+        m = G.shape[0]
+        if np.all(G @ x_nom <= b) and np.all(lo <= x_nom) and np.all(x_nom <= hi):
+            return x_nom.copy(), STATUS_SOLVED, 0.0
+        zero = ~np.any(G != 0.0, axis=1)
+        if not np.any(zero & (b < 0.0)):
+            x, solved = self._workspace(False, m, n).solve(G, b, -x_nom, lo, hi)
+            if solved:
+                return np.clip(x, lo, hi), STATUS_SOLVED, 0.0
+        w = self.slack_weight
+        C = np.hstack([G, -np.ones((m, 1))])
+        q = np.append(-x_nom / w, 0.0)
+        y, _ = self._workspace(True, m, n).solve(C, b, q, np.append(lo, 0.0), np.append(hi, np.inf))
+        y = np.nan_to_num(y, nan=0.0, posinf=0.0, neginf=0.0)
+        return np.clip(y[:n], lo, hi), STATUS_RELAXED, float(max(y[n], 0.0))
+
+
+def make_solver(name: str, slack_weight: float = DEFAULT_SLACK_WEIGHT) -> ProjectionSolver:
+    """Return a solver by name: "active-set" (default, exact, numba) or "osqp" (the paper's)."""
+    if name == "active-set":
+        return ActiveSetSolver(slack_weight)
+    if name == "osqp":
+        return OsqpSolver(slack_weight)
+    raise ValueError(f"unknown QP solver {name!r}; valid names: {', '.join(SOLVER_NAMES)}")

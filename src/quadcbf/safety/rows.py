@@ -1,0 +1,109 @@
+"""Constraint rows G w <= b of the safety QP, one per obstacle, at both levels.
+
+Velocity level (decision: commanded velocity u, 3 variables). Under the velocity form of the
+geometric controller the translational loop is v' = a_d + (k_v/m)(u - v), so
+    a_rel = c'' - v' = (c'' - a_d + (k_v/m) v) - (k_v/m) u.
+Rotor level (decision: rotor thrusts f, 4 variables), on the offset point q = p + l R e3:
+    q'' = a0 + G_q f,   G_q = (1/m) R e3 1^T - l R hat(e3) J^-1 A_M,
+    a0 = -g e3 + drag/m + l R (Omega x (Omega x e3)) + l R hat(e3) J^-1 (Omega x J Omega),
+with A_M the moment rows of the allocation matrix, so a_rel = -a0 - G_q f.
+Either way a_rel = alpha + B w, and each barrier condition g . P a_rel + c0 >= 0 becomes
+    -(P g)^T B w <= (P g) . alpha + c0,
+normalised to a unit row. Rows also report h and whether the vehicle is inside the safe radius.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from quadcbf.math3d import cross, dot3, mm3, mtv3, mv3, norm3
+from quadcbf.safety.barriers import cone_condition, distance_condition, escape_condition, unit_or_fallback
+from quadcbf.safety.relative import fallback_direction, relative_state
+from quadcbf.vehicle import GRAVITY_M_S2
+
+KIND_NONE, KIND_C3BF, KIND_C3BF_ROTOR, KIND_DISTANCE = 0, 1, 2, 3
+SMOOTHING_EPS_M_S = 1e-3  # smoothing of |v_rel| in the collision cone
+ESCAPE_SPEED_M_S = 0.5  # separation rate demanded when already inside a safe radius
+
+
+@njit(cache=True)
+def barrier_gradient(p_rel, v_rel, P, r, use_cone, kappa, obstacle):
+    """(P g, c0, h, inside): the condition (P g) . a_rel + c0 >= 0 for one obstacle."""
+    inside = norm3(p_rel) <= r
+    if inside:
+        direction = unit_or_fallback(p_rel, fallback_direction(obstacle))
+        h, g, c0 = escape_condition(p_rel, v_rel, direction, kappa, ESCAPE_SPEED_M_S)
+    elif use_cone:
+        h, g, c0 = cone_condition(p_rel, v_rel, r, kappa, SMOOTHING_EPS_M_S)
+    else:
+        h, g, c0 = distance_condition(p_rel, v_rel, r, kappa)
+    return mv3(P, g), c0, h, inside
+
+
+@njit(cache=True)
+def normalised(row, rhs):
+    scale = np.sqrt(np.sum(row * row))
+    if scale > 1e-12:
+        return row / scale, rhs / scale
+    return row, rhs
+
+
+@njit(cache=True)
+def velocity_rows(x, t, a_d, obstacles, kind, kappa, safe_extra_m, kv_over_m):
+    """Rows on the commanded velocity for every obstacle: (G (m,3), b (m,), h (m,), inside (m,))."""
+    m = obstacles.shape[0]
+    G = np.zeros((m, 3))
+    b = np.zeros(m)
+    h = np.zeros(m)
+    inside = np.zeros(m, dtype=np.bool_)
+    p, v = x[0:3], x[3:6]
+    alpha = kv_over_m * v - a_d  # a_rel = alpha - (k_v/m) u
+    for i in range(m):
+        p_rel, v_rel, P, r_ob = relative_state(p, v, obstacles[i], t)
+        gP, c0, h[i], inside[i] = barrier_gradient(p_rel, v_rel, P, r_ob + safe_extra_m,
+                                                   kind != KIND_DISTANCE, kappa, obstacles[i])
+        G[i], b[i] = normalised(kv_over_m * gP, dot3(gP, alpha) + c0)
+    return G, b, h, inside
+
+
+@njit(cache=True)
+def offset_point_dynamics(x, offset_l, veh):
+    """q, q', and the affine map q'' = a0 + G_q f of the offset point q = p + l R e3."""
+    R = x[6:15].reshape(3, 3)
+    v, omega = x[3:6], x[15:18]
+    J, Jinv, m = veh.inertia_kg_m2, veh.inertia_inv, veh.mass_kg
+    e3 = np.array([0.0, 0.0, 1.0])
+    q = x[0:3] + offset_l * R[:, 2]
+    q_dot = v + offset_l * mv3(R, cross(omega, e3))
+    a0 = mv3(R, -veh.drag_body * mtv3(R, v)) / m
+    a0[2] -= GRAVITY_M_S2
+    a0 += offset_l * mv3(R, cross(omega, cross(omega, e3)))
+    a0 += offset_l * mv3(R, cross(e3, mv3(Jinv, cross(omega, mv3(J, omega)))))
+    hat_e3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    RJ = mm3(R, mm3(hat_e3, Jinv))  # R hat(e3) J^-1
+    A = veh.allocation
+    Gq = np.empty((3, 4))
+    for i in range(3):
+        for j in range(4):
+            Gq[i, j] = R[i, 2] / m - offset_l * (RJ[i, 0] * A[1, j] + RJ[i, 1] * A[2, j] + RJ[i, 2] * A[3, j])
+    return q, q_dot, a0, Gq
+
+
+@njit(cache=True)
+def rotor_rows(x, t, obstacles, kappa, safe_extra_m, offset_l, veh):
+    """Rows on the four rotor thrusts for every obstacle: (G (m,4), b (m,), h (m,), inside (m,))."""
+    m = obstacles.shape[0]
+    G = np.zeros((m, 4))
+    b = np.zeros(m)
+    h = np.zeros(m)
+    inside = np.zeros(m, dtype=np.bool_)
+    q, q_dot, a0, Gq = offset_point_dynamics(x, offset_l, veh)
+    for i in range(m):  # a_rel = -a0 - G_q f
+        p_rel, v_rel, P, r_ob = relative_state(q, q_dot, obstacles[i], t)
+        gP, c0, h[i], inside[i] = barrier_gradient(p_rel, v_rel, P, r_ob + safe_extra_m, True, kappa, obstacles[i])
+        row = np.empty(4)
+        for j in range(4):
+            row[j] = gP[0] * Gq[0, j] + gP[1] * Gq[1, j] + gP[2] * Gq[2, j]
+        G[i], b[i] = normalised(row, c0 - dot3(gP, a0))
+    return G, b, h, inside

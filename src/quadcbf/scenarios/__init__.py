@@ -1,0 +1,1 @@
+"""Scenario files (TOML): the model, the validating loader and the shipped library."""

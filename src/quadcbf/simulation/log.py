@@ -1,0 +1,96 @@
+"""The flight log: every signal a metric or a plot needs, saved as one .npz file."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+# Columns of FlightLog.command.
+CMD_ROTOR_SPEEDS, CMD_THRUSTS, CMD_COLLECTIVE, CMD_MOMENTS, CMD_V_NOM, CMD_V_CMD, CMD_SLACK = 0, 4, 8, 9, 12, 15, 18
+CMD_WIDTH = 19
+
+
+@dataclass(eq=False)
+class FlightLog:
+    """Signals sampled at every control tick t_k (state before the command of that tick).
+
+    time_s (n,); state (n, 22) (see dynamics/state.py); reference (n, 18) (control/geometric.py);
+    command (n, CMD_WIDTH): rotor speed command (rad/s), rotor thrusts (N), collective (N),
+    moments (N m), nominal and commanded velocity (m/s), QP slack; barrier (n, m) h per obstacle;
+    active (n, m) rows active at the solution; flags (n, 4) changed/infeasible/tie-break/inside;
+    filter_time_us (n,) wall time of each filter call. ``meta`` holds names and settings.
+    """
+
+    time_s: np.ndarray
+    state: np.ndarray
+    reference: np.ndarray
+    command: np.ndarray
+    barrier: np.ndarray
+    active: np.ndarray
+    flags: np.ndarray
+    filter_time_us: np.ndarray
+    obstacles: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.state[:, 0:3]
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.state[:, 3:6]
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return self.state[:, 6:15].reshape(-1, 3, 3)
+
+    @property
+    def v_nominal(self) -> np.ndarray:
+        return self.command[:, CMD_V_NOM:CMD_V_NOM + 3]
+
+    @property
+    def v_commanded(self) -> np.ndarray:
+        return self.command[:, CMD_V_CMD:CMD_V_CMD + 3]
+
+    def save(self, path: str | Path) -> Path:
+        """Write atomically (temporary file, then rename), so a crash never leaves half a file."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {name: getattr(self, name) for name in
+                  ("time_s", "state", "reference", "command", "barrier", "active", "flags",
+                   "filter_time_us", "obstacles")}
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez_compressed(fh, meta=np.array(json.dumps(self.meta)), **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> FlightLog:
+        with np.load(path, allow_pickle=False) as data:
+            fields = {k: data[k] for k in data.files if k != "meta"}
+            return cls(meta=json.loads(str(data["meta"])), **fields)
+
+
+def write_json_atomic(path: str | Path, payload) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(payload, fh, indent=2)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

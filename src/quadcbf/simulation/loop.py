@@ -1,0 +1,69 @@
+"""The compiled flight loop: reference -> nominal velocity -> safety filter -> SE(3) law -> RK4.
+
+One function, compiled with numba, runs a whole flight with the built-in controller, filters
+and the active-set QP solver; it writes every logged signal into preallocated arrays. The
+control command is held (zero-order hold) over ``substeps`` physics steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from quadcbf.control.allocation import thrusts_to_rotor_speeds
+from quadcbf.control.geometric import REF_ACC, control_step, nominal_velocity
+from quadcbf.dynamics.rigid_body import rk4_step
+from quadcbf.safety.kernel import rotor_filter, velocity_filter
+from quadcbf.safety.rows import KIND_C3BF_ROTOR, KIND_NONE
+from quadcbf.simulation.clock import cycles
+from quadcbf.simulation.log import (
+    CMD_COLLECTIVE,
+    CMD_MOMENTS,
+    CMD_ROTOR_SPEEDS,
+    CMD_SLACK,
+    CMD_THRUSTS,
+    CMD_V_CMD,
+    CMD_V_NOM,
+)
+
+
+@njit(cache=True)
+def fly(x0, ref_table, dt_control, substeps, veh, gains, obstacles, fp,
+        state_log, command_log, barrier_log, active_log, flags_log, cycles_log):
+    """Fly len(ref_table) control ticks from state x0; returns the final state."""
+    x = x0.copy()
+    dt_phys = dt_control / substeps
+    kv_over_m = gains[1] / veh.mass_kg
+    for k in range(ref_table.shape[0]):
+        t = k * dt_control
+        ref = ref_table[k]
+        state_log[k] = x
+        v_nom = nominal_velocity(x, ref, gains)
+        v_cmd = v_nom
+        slack = 0.0
+        if fp.kind != KIND_NONE and fp.kind != KIND_C3BF_ROTOR:
+            c0 = cycles()
+            v_cmd, slack = velocity_filter(x, t, v_nom, ref[REF_ACC:REF_ACC + 3], obstacles, fp, kv_over_m,
+                                           barrier_log[k], active_log[k], flags_log[k])
+            cycles_log[k] = cycles() - c0
+        rotor_cmd, thrusts, f, M = control_step(x, ref, v_cmd, gains, veh)
+        if fp.kind == KIND_C3BF_ROTOR:
+            c0 = cycles()
+            thrusts, slack = rotor_filter(x, t, thrusts, obstacles, fp, veh,
+                                          barrier_log[k], active_log[k], flags_log[k])
+            rotor_cmd = thrusts_to_rotor_speeds(thrusts, veh)
+            cycles_log[k] = cycles() - c0
+            wrench = np.ascontiguousarray(veh.allocation) @ thrusts
+            f = wrench[0]
+            M = wrench[1:4].copy()
+        row = command_log[k]
+        row[CMD_ROTOR_SPEEDS:CMD_ROTOR_SPEEDS + 4] = rotor_cmd
+        row[CMD_THRUSTS:CMD_THRUSTS + 4] = thrusts
+        row[CMD_COLLECTIVE] = f
+        row[CMD_MOMENTS:CMD_MOMENTS + 3] = M
+        row[CMD_V_NOM:CMD_V_NOM + 3] = v_nom
+        row[CMD_V_CMD:CMD_V_CMD + 3] = v_cmd
+        row[CMD_SLACK] = slack
+        for _ in range(substeps):
+            x = rk4_step(x, rotor_cmd, dt_phys, veh)
+    return x

@@ -1,0 +1,1 @@
+"""Reference trajectories: anything with ``duration_s`` and ``sample(t) -> Reference``."""

@@ -1,0 +1,153 @@
+"""Vehicle parameters: a frozen dataclass with units in the names, and the airframe presets.
+
+The allocation matrix maps the four rotor thrusts to collective thrust and body moments,
+built from the rotor geometry (DESIGN.md section 3):
+    [f, Mx, My, Mz]^T = A [f_1..f_4]^T,  rows [1 1 1 1], [y_i], [-x_i], [dir_i k_m / k_f].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+GRAVITY_M_S2 = 9.81
+
+
+class VehicleArrays(NamedTuple):
+    """The vehicle in the flat form the compiled kernels take (all float64 arrays or floats)."""
+
+    mass_kg: float
+    inertia_kg_m2: np.ndarray  # (3, 3)
+    inertia_inv: np.ndarray  # (3, 3)
+    allocation: np.ndarray  # (4, 4) thrusts -> [f, M]
+    allocation_inv: np.ndarray  # (4, 4) [f, M] -> thrusts
+    thrust_coefficient: float  # N / (rad/s)^2
+    torque_coefficient: float  # N m / (rad/s)^2
+    rotor_speed_min_rad_s: float
+    rotor_speed_max_rad_s: float
+    drag_body: np.ndarray  # (3,) N / (m/s), F_body = -drag_body * v_body
+    motor_time_constant_s: float
+
+
+def _frozen_array(values, shape: tuple[int, ...]) -> np.ndarray:
+    arr = np.array(values, dtype=float).reshape(shape)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Vehicle:
+    """A quadrotor: rigid body, four rotors, linear body drag. SI units, body frame FLU."""
+
+    name: str
+    mass_kg: float
+    inertia_kg_m2: np.ndarray  # (3, 3) about the centre of mass, body frame
+    rotor_positions_m: np.ndarray  # (4, 3) FLU, from the centre of mass
+    rotor_directions: np.ndarray  # (4,) +1 / -1: sign of the reaction yaw torque
+    thrust_coefficient: float  # N / (rad/s)^2
+    torque_coefficient: float  # N m / (rad/s)^2
+    rotor_speed_max_rad_s: float
+    rotor_speed_min_rad_s: float = 0.0
+    drag_body: np.ndarray = field(default_factory=lambda: np.zeros(3))  # N / (m/s)
+    motor_time_constant_s: float = 0.0  # 0: rotor speed follows the command at once (Pegasus)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "inertia_kg_m2", _frozen_array(self.inertia_kg_m2, (3, 3)))
+        object.__setattr__(self, "rotor_positions_m", _frozen_array(self.rotor_positions_m, (4, 3)))
+        object.__setattr__(self, "rotor_directions", _frozen_array(self.rotor_directions, (4,)))
+        object.__setattr__(self, "drag_body", _frozen_array(self.drag_body, (3,)))
+        if self.mass_kg <= 0 or self.thrust_coefficient <= 0 or self.rotor_speed_max_rad_s <= 0:
+            raise ValueError(f"vehicle {self.name!r}: mass, thrust coefficient and max rotor speed must be > 0")
+        if self.motor_time_constant_s < 0:
+            raise ValueError(f"vehicle {self.name!r}: motor_time_constant_s must be >= 0")
+        if np.any(np.linalg.eigvalsh(self.inertia_kg_m2) <= 0):
+            raise ValueError(f"vehicle {self.name!r}: inertia must be symmetric positive definite")
+
+    @property
+    def allocation(self) -> np.ndarray:
+        """A with [f, Mx, My, Mz] = A @ thrusts (moments from r_i x f_i e3 and rotor drag)."""
+        x, y = self.rotor_positions_m[:, 0], self.rotor_positions_m[:, 1]
+        yaw = self.rotor_directions * self.torque_coefficient / self.thrust_coefficient
+        return np.vstack([np.ones(4), y, -x, yaw])
+
+    @property
+    def max_rotor_thrust_n(self) -> float:
+        return self.thrust_coefficient * self.rotor_speed_max_rad_s**2
+
+    @property
+    def hover_thrusts_n(self) -> np.ndarray:
+        """Per-rotor thrusts that hold the vehicle level with zero moments."""
+        return np.linalg.solve(self.allocation, np.array([self.mass_kg * GRAVITY_M_S2, 0.0, 0.0, 0.0]))
+
+    @property
+    def hover_rotor_speeds_rad_s(self) -> np.ndarray:
+        return np.sqrt(self.hover_thrusts_n / self.thrust_coefficient)
+
+    def with_motor_lag(self, time_constant_s: float) -> Vehicle:
+        from dataclasses import replace
+
+        return replace(self, motor_time_constant_s=time_constant_s)
+
+    def arrays(self) -> VehicleArrays:
+        A = self.allocation
+        J = np.array(self.inertia_kg_m2)
+        return VehicleArrays(
+            float(self.mass_kg), J, np.linalg.inv(J), A, np.linalg.inv(A),
+            float(self.thrust_coefficient), float(self.torque_coefficient),
+            float(self.rotor_speed_min_rad_s), float(self.rotor_speed_max_rad_s),
+            np.array(self.drag_body), float(self.motor_time_constant_s),
+        )
+
+
+def iris() -> Vehicle:
+    """The 3DR Iris exactly as the Pegasus Simulator defines it (DESIGN.md section 2)."""
+    return Vehicle(
+        name="iris",
+        mass_kg=1.50,
+        inertia_kg_m2=np.diag([0.029125, 0.029125, 0.055225]),
+        rotor_positions_m=[
+            [0.1380, -0.2067, 0.023],
+            [-0.1251, 0.2188, 0.023],
+            [0.1380, 0.2026, 0.023],
+            [-0.1242, -0.2223, 0.023],
+        ],
+        rotor_directions=[-1.0, -1.0, 1.0, 1.0],
+        thrust_coefficient=8.54858e-6,
+        torque_coefficient=1e-6,
+        rotor_speed_max_rad_s=1100.0,
+        drag_body=[0.50, 0.30, 0.0],
+    )
+
+
+def crazyflie() -> Vehicle:
+    """Bitcraze Crazyflie 2.x, X configuration.
+
+    Numbers from RotorPy's published parameter set (Folk et al., "RotorPy", 2023,
+    rotorpy/vehicles/crazyflie_params.py): mass 0.03 kg, Ixx = Iyy = 1.43e-5, Izz = 2.89e-5
+    kg m^2, arm 0.043 m, k_thrust 2.3e-8 N/(rad/s)^2, k_torque 7.8e-11 N m/(rad/s)^2, rotor
+    speed 0-2500 rad/s. Body drag is a small linear term of the same order as RotorPy's.
+    """
+    d = 0.043 / np.sqrt(2.0)
+    return Vehicle(
+        name="crazyflie",
+        mass_kg=0.03,
+        inertia_kg_m2=np.diag([1.43e-5, 1.43e-5, 2.89e-5]),
+        rotor_positions_m=[[d, -d, 0.0], [-d, d, 0.0], [d, d, 0.0], [-d, -d, 0.0]],
+        rotor_directions=[-1.0, -1.0, 1.0, 1.0],
+        thrust_coefficient=2.3e-8,
+        torque_coefficient=7.8e-11,
+        rotor_speed_max_rad_s=2500.0,
+        drag_body=[0.005, 0.005, 0.01],
+    )
+
+
+PRESETS = {"iris": iris, "crazyflie": crazyflie}
+
+
+def preset(name: str) -> Vehicle:
+    try:
+        return PRESETS[name]()
+    except KeyError:
+        raise ValueError(f"unknown vehicle preset {name!r}; choose from {sorted(PRESETS)}") from None
