@@ -16,10 +16,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from quadcbf import vec3 as V
 from quadcbf.control.allocation import allocate_thrusts, thrusts_to_rotor_speeds
-from quadcbf.control.flatness import desired_attitude
-from quadcbf.dynamics.rigid_body import drag_force_world
-from quadcbf.math3d import cross, mm3, mtm3, mtv3, mv3
+from quadcbf.control.flatness import attitude_from_force
 from quadcbf.vehicle import GRAVITY_M_S2
 
 # Columns of the reference row the compiled kernels read (see ``reference_table``).
@@ -49,43 +48,68 @@ def nominal_velocity(x, ref_row, gains):
 
 
 @njit(cache=True)
+def _columns(x):
+    """Columns of R (body to world) from the row-major state entries 6:15, as tuples."""
+    return (x[6], x[9], x[12]), (x[7], x[10], x[13]), (x[8], x[11], x[14])
+
+
+@njit(cache=True)
+def _drag_world(r0, r1, r2, drag, v):
+    """R D R^T v: the world-frame drag matrix applied to v (drag force is its negative)."""
+    vb = V.mat_t_vec(r0, r1, r2, v)
+    return V.mat_vec(r0, r1, r2, (drag[0] * vb[0], drag[1] * vb[1], drag[2] * vb[2]))
+
+
+@njit(cache=True)
 def desired_force(x, ref_row, v_cmd, gains, veh):
     """F_d (N, world) for a commanded velocity, with the optional drag feed-forward."""
     m = veh.mass_kg
     F = gains[1] * (v_cmd - x[3:6]) + m * ref_row[REF_ACC:REF_ACC + 3]
     F[2] += m * GRAVITY_M_S2
     if gains[5] > 0.0:
-        F -= drag_force_world(x[6:15].reshape(3, 3), x[3:6], veh)
+        r0, r1, r2 = _columns(x)
+        F += V.arr(_drag_world(r0, r1, r2, veh.drag_body, V.tup(x[3:6])))
     return F
 
 
 @njit(cache=True)
 def attitude_control(x, F, ref_row, gains, veh):
     """Collective thrust f (N) and body moments M (N m) for a desired force F_d."""
-    R = x[6:15].reshape(3, 3)
-    omega = x[15:18]
+    r0, r1, r2 = _columns(x)
+    w = (x[15], x[16], x[17])
     J = veh.inertia_kg_m2
     m = veh.mass_kg
+    Ft = V.tup(F)
     if gains[4] > 0.0:
-        F1 = m * ref_row[REF_JERK:REF_JERK + 3]
-        F2 = m * ref_row[REF_SNAP:REF_SNAP + 3]
+        F1 = V.scale(m, V.tup(ref_row[REF_JERK:REF_JERK + 3]))
+        F2 = V.scale(m, V.tup(ref_row[REF_SNAP:REF_SNAP + 3]))
         if gains[5] > 0.0:  # derivative of the drag feed-forward along the reference
-            F1 = F1 + mv3(R, veh.drag_body * mtv3(R, ref_row[REF_ACC:REF_ACC + 3]))
-            F2 = F2 + mv3(R, veh.drag_body * mtv3(R, ref_row[REF_JERK:REF_JERK + 3]))
+            F1 = V.add(F1, _drag_world(r0, r1, r2, veh.drag_body, V.tup(ref_row[REF_ACC:REF_ACC + 3])))
+            F2 = V.add(F2, _drag_world(r0, r1, r2, veh.drag_body, V.tup(ref_row[REF_JERK:REF_JERK + 3])))
         yaw_rate, yaw_acc = ref_row[REF_YAW_RATE], ref_row[REF_YAW_ACC]
     else:
-        F1 = np.zeros(3)
-        F2 = np.zeros(3)
+        F1 = F2 = (0.0, 0.0, 0.0)
         yaw_rate, yaw_acc = 0.0, 0.0
-    Rd, omega_d, omega_d_dot = desired_attitude(F, F1, F2, ref_row[REF_YAW], yaw_rate, yaw_acc, R)
-    f = F[0] * R[0, 2] + F[1] * R[1, 2] + F[2] * R[2, 2]
-    RdtR = mtm3(Rd, R)  # e_R = 1/2 vee(Rd^T R - R^T Rd), and R^T Rd = (Rd^T R)^T
-    e_R = np.array([RdtR[2, 1] - RdtR[1, 2], RdtR[0, 2] - RdtR[2, 0], RdtR[1, 0] - RdtR[0, 1]]) * 0.5
-    w_d = mtv3(RdtR, omega_d)
-    e_omega = omega - w_d
-    M = (-gains[2] * e_R - gains[3] * e_omega + cross(omega, mv3(J, omega))
-         - mv3(J, cross(omega, w_d) - mtv3(RdtR, omega_d_dot)))
-    return f, M
+    d0, d1, d2, omega_d, omega_d_dot = attitude_from_force(Ft, F1, F2, ref_row[REF_YAW], yaw_rate, yaw_acc,
+                                                           r2, r0)
+    f = V.dot(Ft, r2)
+    # e_R = 1/2 vee(Rd^T R - R^T Rd); (Rd^T R)_{ij} = d_i . r_j
+    e_R = (0.5 * (V.dot(d2, r1) - V.dot(d1, r2)),
+           0.5 * (V.dot(d0, r2) - V.dot(d2, r0)),
+           0.5 * (V.dot(d1, r0) - V.dot(d0, r1)))
+    # R^T Rd Omega_d: Rd Omega_d in the world, then into the body
+    w_d = V.mat_t_vec(r0, r1, r2, V.mat_vec(d0, d1, d2, omega_d))
+    w_d_dot = V.mat_t_vec(r0, r1, r2, V.mat_vec(d0, d1, d2, omega_d_dot))
+    e_w = V.sub(w, w_d)
+    Jw = (J[0, 0] * w[0] + J[0, 1] * w[1] + J[0, 2] * w[2],
+          J[1, 0] * w[0] + J[1, 1] * w[1] + J[1, 2] * w[2],
+          J[2, 0] * w[0] + J[2, 1] * w[1] + J[2, 2] * w[2])
+    ff = V.sub(V.cross(w, w_d), w_d_dot)
+    Jff = (J[0, 0] * ff[0] + J[0, 1] * ff[1] + J[0, 2] * ff[2],
+           J[1, 0] * ff[0] + J[1, 1] * ff[1] + J[1, 2] * ff[2],
+           J[2, 0] * ff[0] + J[2, 1] * ff[1] + J[2, 2] * ff[2])
+    M = V.sub(V.add(V.scale(-gains[2], e_R), V.sub(V.cross(w, Jw), V.scale(gains[3], e_w))), Jff)
+    return f, V.arr(M)
 
 
 @njit(cache=True)

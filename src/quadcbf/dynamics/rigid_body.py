@@ -46,25 +46,37 @@ def drag_force_world(R, v_world, veh):
 @njit(cache=True)
 def state_derivative_into(x, rotor_cmd, veh, dx):
     """Write the time derivative of the 22-element state for a held rotor command (rad/s) into dx."""
-    R = x[6:15].reshape(3, 3)
-    w = x[15:18]
-    f, M = body_wrench(x[18:22], veh)
-    drag = drag_force_world(R, x[3:6], veh)
+    A, J, Ji, D = veh.allocation, veh.inertia_kg_m2, veh.inertia_inv, veh.drag_body
+    f = mx = my = mz = 0.0
+    for j in range(4):
+        fj = veh.thrust_coefficient * x[18 + j] * x[18 + j]
+        f += A[0, j] * fj
+        mx += A[1, j] * fj
+        my += A[2, j] * fj
+        mz += A[3, j] * fj
+    # x[6:15] is R row-major: R[i, j] = x[6 + 3 i + j]
+    vb0 = x[6] * x[3] + x[9] * x[4] + x[12] * x[5]  # v_body = R^T v
+    vb1 = x[7] * x[3] + x[10] * x[4] + x[13] * x[5]
+    vb2 = x[8] * x[3] + x[11] * x[4] + x[14] * x[5]
+    db0, db1, db2 = -D[0] * vb0, -D[1] * vb1, -D[2] * vb2
     inv_m = 1.0 / veh.mass_kg
+    w0, w1, w2 = x[15], x[16], x[17]
     for i in range(3):
+        r0, r1, r2 = x[6 + 3 * i], x[7 + 3 * i], x[8 + 3 * i]
         dx[i] = x[3 + i]
-        dx[3 + i] = (f * R[i, 2] + drag[i]) * inv_m
-        dx[6 + 3 * i] = R[i, 1] * w[2] - R[i, 2] * w[1]  # R hat(omega)
-        dx[7 + 3 * i] = R[i, 2] * w[0] - R[i, 0] * w[2]
-        dx[8 + 3 * i] = R[i, 0] * w[1] - R[i, 1] * w[0]
+        dx[3 + i] = (f * r2 + r0 * db0 + r1 * db1 + r2 * db2) * inv_m
+        dx[6 + 3 * i] = r1 * w2 - r2 * w1  # R hat(omega)
+        dx[7 + 3 * i] = r2 * w0 - r0 * w2
+        dx[8 + 3 * i] = r0 * w1 - r1 * w0
     dx[5] -= GRAVITY_M_S2
-    J, Ji = veh.inertia_kg_m2, veh.inertia_inv
-    Jw = mv3(J, w)
-    gyro0 = M[0] - (w[1] * Jw[2] - w[2] * Jw[1])
-    gyro1 = M[1] - (w[2] * Jw[0] - w[0] * Jw[2])
-    gyro2 = M[2] - (w[0] * Jw[1] - w[1] * Jw[0])
+    Jw0 = J[0, 0] * w0 + J[0, 1] * w1 + J[0, 2] * w2
+    Jw1 = J[1, 0] * w0 + J[1, 1] * w1 + J[1, 2] * w2
+    Jw2 = J[2, 0] * w0 + J[2, 1] * w1 + J[2, 2] * w2
+    g0 = mx - (w1 * Jw2 - w2 * Jw1)
+    g1 = my - (w2 * Jw0 - w0 * Jw2)
+    g2 = mz - (w0 * Jw1 - w1 * Jw0)
     for i in range(3):
-        dx[15 + i] = Ji[i, 0] * gyro0 + Ji[i, 1] * gyro1 + Ji[i, 2] * gyro2
+        dx[15 + i] = Ji[i, 0] * g0 + Ji[i, 1] * g1 + Ji[i, 2] * g2
     tau = veh.motor_time_constant_s
     for i in range(4):
         if tau > 0.0:

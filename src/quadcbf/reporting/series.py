@@ -1,0 +1,115 @@
+"""The signals the plots and the animation draw, derived once per flight from its log.
+
+Every figure of a flight reads the same errors, speeds, angles and distances, so they are computed
+here once (and thinned to at most ``max_points`` samples, which keeps drawing fast on long flights).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadcbf.control.geometric import REF_POS, REF_YAW
+from quadcbf.math3d import rotation_to_rpy
+from quadcbf.safety.obstacles import Obstacle, unpack
+from quadcbf.simulation.log import FlightLog
+from quadcbf.simulation.metrics import clearance_table
+
+MAX_POINTS = 2000
+
+
+def sample_index(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Indices of an even subsample of n samples (all of them when n <= max_points), keeping the last."""
+    if n <= max_points:
+        return np.arange(n)
+    stride = int(np.ceil(n / max_points))
+    idx = np.arange(0, n, stride)
+    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
+
+
+def filter_label(name: str) -> str:
+    """How a filter name reads in a title: the baseline gets a word, not 'none'."""
+    return "no filter (baseline)" if name == "none" else name
+
+
+@dataclass(frozen=True, eq=False)
+class FlightSeries:
+    """Thinned signals of one flight, all of length k (the sample count)."""
+
+    scenario: str
+    filter: str
+    time_s: np.ndarray              # (k,)
+    position_m: np.ndarray          # (k, 3)
+    reference_m: np.ndarray         # (k, 3)
+    error_m: np.ndarray             # (k, 3) flown minus reference
+    speed_m_s: np.ndarray           # (k,) actual
+    speed_nominal_m_s: np.ndarray   # (k,) |v_nom|
+    speed_command_m_s: np.ndarray   # (k,) |v_cmd| (the safe velocity when filtered)
+    correction_m_s: np.ndarray      # (k,) |v_cmd - v_nom|
+    rpy_deg: np.ndarray             # (k, 3) roll, pitch, unwrapped yaw
+    yaw_reference_deg: np.ndarray   # (k,)
+    nearest_center_m: np.ndarray    # (k,) centre distance to the obstacle of least clearance
+    nearest_safe_radius_m: np.ndarray  # (k,) that obstacle's radius + vehicle radius
+    clearance_m: np.ndarray         # (k,) least clearance over obstacles and over each thinned interval
+    obstacles: tuple[Obstacle, ...]
+    vehicle_radius_m: float
+    margin_m: float
+    t_start_s: float
+    t_end_s: float
+
+    @property
+    def title(self) -> str:
+        return f"{self.scenario} — {filter_label(self.filter)}"
+
+    @property
+    def collision(self) -> np.ndarray:
+        return self.clearance_m < 0.0
+
+    @property
+    def safe_radii_m(self) -> np.ndarray:
+        return np.array([ob.radius_m + self.vehicle_radius_m for ob in self.obstacles])
+
+
+def _nearest(log: FlightLog, obstacles: list[Obstacle]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per sample: centre distance and safe radius of the least-clearance obstacle, and that clearance."""
+    n = len(log.time_s)
+    if not obstacles:
+        nan = np.full(n, np.nan)
+        return nan, nan, nan
+    clearance, center = clearance_table(log)
+    j = np.argmin(clearance, axis=1)
+    rows = np.arange(n)
+    radii = np.array([ob.radius_m for ob in obstacles]) + log.meta["vehicle_radius_m"]
+    return center[rows, j], radii[j], clearance[rows, j]
+
+
+def _attitude_deg(log: FlightLog) -> np.ndarray:
+    rpy = rotation_to_rpy(log.rotation)
+    rpy[:, 2] = np.unwrap(rpy[:, 2])
+    return np.degrees(rpy)
+
+
+def flight_series(log: FlightLog, max_points: int = MAX_POINTS) -> FlightSeries:
+    """Derive (and thin) everything a flight's figures need from its log."""
+    obstacles = unpack(log.obstacles) if len(log.obstacles) else []
+    center, safe, clearance = _nearest(log, obstacles)
+    reference = log.reference[:, REF_POS:REF_POS + 3]
+    v_nom, v_cmd = log.v_nominal, log.v_commanded
+    idx = sample_index(len(log.time_s), max_points)
+    yaw_ref = np.degrees(np.unwrap(log.reference[:, REF_YAW]))
+    return FlightSeries(
+        scenario=str(log.meta.get("scenario", "?")), filter=str(log.meta.get("filter", "?")),
+        time_s=log.time_s[idx], position_m=log.position[idx], reference_m=reference[idx],
+        error_m=(log.position - reference)[idx],
+        speed_m_s=np.linalg.norm(log.velocity, axis=1)[idx],
+        speed_nominal_m_s=np.linalg.norm(v_nom, axis=1)[idx],
+        speed_command_m_s=np.linalg.norm(v_cmd, axis=1)[idx],
+        correction_m_s=np.linalg.norm(v_cmd - v_nom, axis=1)[idx],
+        rpy_deg=_attitude_deg(log)[idx], yaw_reference_deg=yaw_ref[idx],
+        nearest_center_m=center[idx], nearest_safe_radius_m=safe[idx],
+        clearance_m=np.minimum.reduceat(clearance, idx) if len(obstacles) else clearance[idx],
+        obstacles=tuple(obstacles), vehicle_radius_m=float(log.meta["vehicle_radius_m"]),
+        margin_m=float(log.meta.get("margin_m", 0.0)),
+        t_start_s=float(log.time_s[0]), t_end_s=float(log.time_s[-1]),
+    )
