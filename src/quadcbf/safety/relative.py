@@ -14,7 +14,15 @@ import numpy as np
 from numba import njit
 
 from quadcbf.math3d import dot3
-from quadcbf.safety.obstacles import COL_AXIS, COL_CENTER, COL_HALF_HEIGHT, COL_RADIUS, COL_SHAPE, COL_VELOCITY, CYLINDER
+from quadcbf.safety.obstacles import (
+    COL_AXIS,
+    COL_CENTER,
+    COL_HALF_HEIGHT,
+    COL_RADIUS,
+    COL_SHAPE,
+    COL_VELOCITY,
+    CYLINDER,
+)
 
 
 @njit(cache=True)
