@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from quadcbf.math3d import cross, norm3
-from quadcbf.safety.qp import solve_projection_qp
+from quadcbf.safety.qp import STATUS_RELAXED, solve_projection_qp
 from quadcbf.safety.relative import relative_state
 from quadcbf.safety.rows import KIND_C3BF_ROTOR, rotor_rows, velocity_rows
 
@@ -28,7 +28,6 @@ STALL_RATIO = 0.25
 TIE_BREAK_GAIN = 0.5
 ACTIVE_TOL = 1e-7
 
-STATUS_OK, STATUS_INFEASIBLE = 0, 1
 FLAG_CHANGED, FLAG_INFEASIBLE, FLAG_TIE_BREAK, FLAG_INSIDE = 0, 1, 2, 3
 N_FLAGS = 4
 
@@ -84,7 +83,7 @@ def mark_outcome(G, b, w, w_nom, inside, status, tie, active_out, flags_out):
     for i in range(G.shape[0]):
         active_out[i] = G[i] @ w >= b[i] - ACTIVE_TOL
     flags_out[FLAG_CHANGED] = 1.0 if np.max(np.abs(w - w_nom)) > 1e-12 else 0.0
-    flags_out[FLAG_INFEASIBLE] = 1.0 if status == STATUS_INFEASIBLE else 0.0
+    flags_out[FLAG_INFEASIBLE] = 1.0 if status == STATUS_RELAXED else 0.0
     flags_out[FLAG_TIE_BREAK] = 1.0 if tie else 0.0
     flags_out[FLAG_INSIDE] = 1.0 if np.any(inside) else 0.0
 

@@ -8,8 +8,10 @@ from dataclasses import replace
 import numpy as np
 
 from quadcbf.control.geometric import reference_table
+from quadcbf.dynamics.backend import EmbeddedBackend, PhysicsBackend
 from quadcbf.dynamics.state import STATE_SIZE, initial_state
 from quadcbf.safety.config import SafetyConfig
+from quadcbf.safety.filters import SafetyFilter, make_filter
 from quadcbf.safety.kernel import N_FLAGS, FilterParams
 from quadcbf.safety.obstacles import pack
 from quadcbf.safety.rows import KIND_C3BF, KIND_C3BF_ROTOR, KIND_DISTANCE, KIND_NONE
@@ -17,6 +19,7 @@ from quadcbf.scenarios.model import Scenario
 from quadcbf.simulation.clock import cycles_per_second
 from quadcbf.simulation.log import CMD_WIDTH, FlightLog
 from quadcbf.simulation.loop import fly
+from quadcbf.simulation.plugin_loop import fly_plugins
 
 FILTER_KINDS = {"none": KIND_NONE, "c3bf": KIND_C3BF, "c3bf-rotor": KIND_C3BF_ROTOR, "distance": KIND_DISTANCE}
 SLACK_WEIGHT = 1e6
@@ -47,8 +50,13 @@ def initial_vector(scenario: Scenario) -> np.ndarray:
                          np.radians(scenario.initial_attitude_rpy_deg), scenario.vehicle.hover_rotor_speeds_rad_s)
 
 
-def simulate(scenario: Scenario, filter_name: str | None = None, solver: str | None = None) -> FlightLog:
-    """Fly the scenario (optionally with another filter or solver) and return its log."""
+def simulate(scenario: Scenario, filter_name: str | None = None, solver: str | None = None, *,
+             safety_filter: SafetyFilter | None = None, backend: PhysicsBackend | None = None) -> FlightLog:
+    """Fly the scenario (optionally with another filter or solver) and return its log.
+
+    The compiled loop runs when everything is built in and the solver is "active-set"; a
+    user's ``safety_filter`` or ``backend``, or the "osqp" solver, run the Python loop.
+    """
     scenario = with_filter(scenario, filter_name, solver)
     times = control_times(scenario)
     ref = reference_table(scenario.trajectory, times)
@@ -64,17 +72,23 @@ def simulate(scenario: Scenario, filter_name: str | None = None, solver: str | N
     fp = filter_params(scenario.safety, scenario.vehicle_radius_m)
     x0 = initial_vector(scenario)
     start = time.perf_counter()
-    if scenario.safety.solver == "active-set" or scenario.safety.filter == "none":
+    compiled = safety_filter is None and backend is None and (
+        scenario.safety.solver == "active-set" or scenario.safety.filter == "none")
+    if compiled:
         fly(x0, ref, 1.0 / scenario.control_hz, substeps, scenario.vehicle.arrays(),
             scenario.gains.array(), obstacles, fp, state, command, barrier, active, flags, cycle_counts)
         filter_time_us = cycle_counts / cycles_per_second() * 1e6
     else:
-        from quadcbf.simulation.plugin_loop import fly_with_solver
-
-        filter_time_us = fly_with_solver(scenario, x0, ref, obstacles, fp, state, command, barrier, active, flags)
+        veh = scenario.vehicle.arrays()
+        if safety_filter is None and scenario.safety.filter != "none":
+            safety_filter = make_filter(fp, obstacles, veh, scenario.gains.k_velocity, scenario.safety.solver)
+        filter_time_us = fly_plugins(x0, ref, 1.0 / scenario.control_hz, substeps, veh, scenario.gains.array(),
+                                     safety_filter, backend or EmbeddedBackend(scenario.vehicle),
+                                     state, command, barrier, active, flags)
     wall = time.perf_counter() - start
     meta = {
         "scenario": scenario.name, "filter": scenario.safety.filter, "solver": scenario.safety.solver,
+        "loop": "compiled" if compiled else "python",
         "vehicle": scenario.vehicle.name, "vehicle_radius_m": scenario.vehicle_radius_m,
         "margin_m": scenario.safety.margin_m, "kappa": scenario.safety.kappa,
         "physics_hz": scenario.physics_hz, "control_hz": scenario.control_hz,
@@ -82,6 +96,6 @@ def simulate(scenario: Scenario, filter_name: str | None = None, solver: str | N
         "obstacle_shapes": [ob.shape for ob in scenario.obstacles],
         "obstacle_heights_m": [ob.height_m if np.isfinite(ob.height_m) else None for ob in scenario.obstacles],
     }
-    if scenario.safety.filter == "none":
+    if scenario.safety.filter == "none" and safety_filter is None:
         filter_time_us = np.zeros(n)
     return FlightLog(times, state, ref, command, barrier, active, flags, filter_time_us, obstacles, meta)

@@ -1,0 +1,239 @@
+"""The seed's six diagnostic plots of one flight, as PNG files (matplotlib Agg, no display needed).
+
+Figures are built as plain ``matplotlib.figure.Figure`` objects, never through pyplot, so nothing is
+registered in a global figure manager: a figure is freed as soon as it is saved and dropped, and
+making hundreds of them neither leaks memory nor needs a GUI backend.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from quadcbf.reporting.files import atomic_path
+from quadcbf.reporting.scene import (
+    FLOWN_STYLE,
+    OBSTACLE_COLOR,
+    REFERENCE_STYLE,
+    draw_obstacles_xy,
+    legend_handles_xy,
+    scene_extent_m,
+    scene_notes,
+)
+from quadcbf.reporting.series import FlightSeries, flight_series
+from quadcbf.reporting.shapes import is_moving, obstacle_mesh
+from quadcbf.simulation.log import FlightLog
+
+DPI = 100
+PLOT_NAMES = ("trajectory_3d", "top_down", "tracking_error", "velocity", "distance", "attitude")
+LEGEND = {"fontsize": 8, "framealpha": 0.85}
+
+
+def new_figure(size: tuple[float, float] = (6.4, 4.4), rows: int = 1) -> tuple[Figure, list[Axes]]:
+    """A figure with an Agg canvas and ``rows`` stacked axes sharing time, fixed margins (no layout pass)."""
+    fig = Figure(figsize=size)
+    FigureCanvasAgg(fig)
+    axes = [fig.add_subplot(rows, 1, 1)]
+    axes += [fig.add_subplot(rows, 1, i + 1, sharex=axes[0]) for i in range(1, rows)]
+    fig.subplots_adjust(left=0.11, right=0.97, top=0.9, bottom=0.11, hspace=0.12)
+    for ax in axes:
+        ax.grid(True, color="0.9", linewidth=0.6)
+    return fig, axes
+
+
+def shade_collisions(ax: Axes, t: np.ndarray, mask: np.ndarray, label: str | None = "collision") -> None:
+    """Shade the time intervals where ``mask`` holds (contact with an obstacle)."""
+    if np.any(mask):
+        ax.fill_between(t, 0.0, 1.0, where=mask, transform=ax.get_xaxis_transform(), step="mid",
+                        color=OBSTACLE_COLOR, alpha=0.18, linewidth=0, label=label)
+
+
+def _equal_3d_limits(ax: Axes, points: np.ndarray, min_fraction: float = 0.3) -> None:
+    """Equal metres per unit on all three axes; a flat axis is widened so the box is not a sheet."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    span = np.maximum(hi - lo, 1e-6)
+    span = np.maximum(span, min_fraction * span.max()) * 1.06
+    mid = 0.5 * (lo + hi)
+    ax.set_xlim(mid[0] - span[0] / 2, mid[0] + span[0] / 2)
+    ax.set_ylim(mid[1] - span[1] / 2, mid[1] + span[1] / 2)
+    ax.set_zlim(mid[2] - span[2] / 2, mid[2] + span[2] / 2)
+    ax.set_box_aspect(tuple(span))
+
+
+def _wireframes_3d(ax: Axes, s: FlightSeries) -> np.ndarray:
+    """Obstacles as wireframes (moving ones at start, faint, and at end, with the centre path); mesh points."""
+    extent = scene_extent_m(s)
+    points = []
+    for ob in s.obstacles:
+        times = (s.t_start_s, s.t_end_s) if is_moving(ob) else (s.t_end_s,)
+        for t in times:
+            X, Y, Z = obstacle_mesh(ob, ob.center_at(t), extent)
+            faint = t != s.t_end_s
+            ax.plot_wireframe(X, Y, Z, color=OBSTACLE_COLOR, linewidth=0.5, alpha=0.25 if faint else 0.6)
+            points.append(np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]))
+        if is_moving(ob):
+            path = ob.center_at(np.array([s.t_start_s, s.t_end_s]))
+            ax.plot(path[:, 0], path[:, 1], path[:, 2], color=OBSTACLE_COLOR, linestyle=":", linewidth=1.0)
+    return np.vstack(points) if points else np.empty((0, 3))
+
+
+def figure_trajectory_3d(s: FlightSeries) -> Figure:
+    """Flown path against the reference in 3D, obstacles as wireframes, equal axis scaling."""
+    fig = Figure(figsize=(6.4, 5.2))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(projection="3d")
+    fig.subplots_adjust(left=0.0, right=1.0, top=0.93, bottom=0.02)
+    p, r = s.position_m, s.reference_m
+    ax.plot(r[:, 0], r[:, 1], r[:, 2], label="reference", **REFERENCE_STYLE)
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], label="flown", **FLOWN_STYLE)
+    ax.scatter(*p[0], color="tab:green", s=25, label="start", depthshade=False)
+    ax.scatter(*p[-1], color="black", marker="x", s=30, label="end", depthshade=False)
+    mesh = _wireframes_3d(ax, s)
+    _equal_3d_limits(ax, np.vstack([p, r, mesh]))
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title(f"{s.title}: 3D trajectory", fontsize=11)
+    ax.legend(loc="upper left", **LEGEND)
+    return fig
+
+
+def figure_top_down(s: FlightSeries) -> Figure:
+    """XY view to scale: obstacles filled, safe radii dashed, reference and flown paths."""
+    fig, (ax,) = new_figure((6.4, 5.2))
+    fig.subplots_adjust(bottom=0.1, top=0.92)
+    draw_obstacles_xy(ax, s)
+    p, r = s.position_m, s.reference_m
+    ax.plot(r[:, 0], r[:, 1], label="reference", **REFERENCE_STYLE)
+    ax.plot(p[:, 0], p[:, 1], label="flown", **FLOWN_STYLE)
+    ax.plot(*p[0, :2], "o", color="tab:green", markersize=5, label="start")
+    ax.plot(*p[-1, :2], "x", color="black", markersize=6, label="end")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{s.title}: top-down view (XY, to scale)", fontsize=11)
+    handles = ax.get_legend_handles_labels()[0] + legend_handles_xy()
+    ax.legend(handles=handles, loc="best" if len(p) < 3000 else "upper left", **LEGEND)
+    notes = scene_notes(s)
+    if notes:
+        fig.text(0.5, 0.01, "; ".join(notes), ha="center", va="bottom", fontsize=8, color="0.3")
+    return fig
+
+
+def figure_tracking_error(s: FlightSeries) -> Figure:
+    """Position error (flown minus reference) per axis and its norm over time."""
+    fig, (ax,) = new_figure()
+    t, e = s.time_s, s.error_m
+    for i, (axis, color) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"), strict=True)):
+        ax.plot(t, e[:, i], color=color, linewidth=1.0, label=f"e_{axis}")
+    ax.plot(t, np.linalg.norm(e, axis=1), color="black", linewidth=1.5, label="|e|")
+    ax.axhline(0.0, color="0.6", linewidth=0.6)
+    shade_collisions(ax, t, s.collision)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("position error (m)")
+    ax.set_title(f"{s.title}: tracking error", fontsize=11)
+    ax.legend(loc="upper right", ncol=3, **LEGEND)
+    return fig
+
+
+def figure_velocity(s: FlightSeries) -> Figure:
+    """Speed of the nominal and of the commanded (safe) velocity, the actual speed, and their difference."""
+    fig, (top, bottom) = new_figure((6.4, 5.0), rows=2)
+    t = s.time_s
+    top.plot(t, s.speed_nominal_m_s, color="0.4", linestyle="--", linewidth=1.3, label="|v_nom| nominal")
+    cmd_label = "|v_cmd| commanded (safe)" if s.filter != "none" else "|v_cmd| commanded (= nominal)"
+    top.plot(t, s.speed_command_m_s, color="tab:orange", linewidth=1.3, label=cmd_label)
+    top.plot(t, s.speed_m_s, color="tab:blue", linewidth=1.0, label="|v| actual")
+    top.set_ylabel("speed (m/s)")
+    top.set_title(f"{s.title}: velocity", fontsize=11)
+    top.legend(loc="upper right", **LEGEND)
+    bottom.plot(t, s.correction_m_s, color="tab:purple", linewidth=1.1, label="|v_cmd - v_nom| correction")
+    bottom.set_ylabel("correction (m/s)")
+    bottom.set_xlabel("time (s)")
+    bottom.legend(loc="upper right", **LEGEND)
+    top.tick_params(labelbottom=False)
+    return fig
+
+
+def _safe_radius_line(ax: Axes, s: FlightSeries) -> None:
+    """The collision threshold: one horizontal line if all safe radii agree, else the nearest one's, stepwise."""
+    radii = np.unique(np.round(s.safe_radii_m, 9))
+    if len(radii) == 1:
+        ax.axhline(radii[0], color="darkred", linestyle="--", linewidth=1.2,
+                   label=f"safe radius {radii[0]:.2f} m")
+    else:
+        ax.plot(s.time_s, s.nearest_safe_radius_m, color="darkred", linestyle="--", linewidth=1.2,
+                drawstyle="steps-mid", label="safe radius of nearest obstacle")
+
+
+def figure_distance(s: FlightSeries) -> Figure:
+    """Centre distance to the nearest obstacle against the safe radius, and the clearance; contact shaded."""
+    fig, (top, bottom) = new_figure((6.4, 5.0), rows=2)
+    t = s.time_s
+    top.set_title(f"{s.title}: distance to the nearest obstacle", fontsize=11)
+    if not s.obstacles:
+        top.text(0.5, 0.5, "no obstacles in this scenario", ha="center", va="center", transform=top.transAxes)
+        return fig
+    top.plot(t, s.nearest_center_m, color="tab:blue", linewidth=1.4, label="centre distance")
+    _safe_radius_line(top, s)
+    shade_collisions(top, t, s.collision)
+    top.set_ylabel("distance (m)")
+    top.set_ylim(bottom=0.0)
+    top.legend(loc="upper right", **LEGEND)
+    bottom.plot(t, s.clearance_m, color="tab:green", linewidth=1.4, label="clearance (vehicle sphere to surface)")
+    bottom.axhline(0.0, color="darkred", linewidth=1.0)
+    if s.filter != "none" and s.margin_m > 0:
+        bottom.axhline(s.margin_m, color="0.5", linestyle=":", linewidth=1.0,
+                       label=f"filter margin {s.margin_m:.2f} m")
+    shade_collisions(bottom, t, s.collision, label=None)
+    k = int(np.argmin(s.clearance_m))
+    bottom.plot(t[k], s.clearance_m[k], "v", color="black", markersize=5,
+                label=f"min {s.clearance_m[k]:.3f} m at {t[k]:.2f} s")
+    bottom.set_ylabel("clearance (m)")
+    bottom.set_xlabel("time (s)")
+    bottom.legend(loc="upper right", **LEGEND)
+    top.tick_params(labelbottom=False)
+    return fig
+
+
+def figure_attitude(s: FlightSeries) -> Figure:
+    """Roll, pitch and (unwrapped) yaw in degrees over time, with the reference yaw."""
+    fig, (ax,) = new_figure()
+    t, a = s.time_s, s.rpy_deg
+    ax.plot(t, a[:, 0], color="tab:red", linewidth=1.1, label="roll")
+    ax.plot(t, a[:, 1], color="tab:green", linewidth=1.1, label="pitch")
+    ax.plot(t, a[:, 2], color="tab:blue", linewidth=1.1, label="yaw")
+    ax.plot(t, s.yaw_reference_deg, color="tab:blue", linestyle=":", linewidth=1.0, label="yaw reference")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("angle (deg)")
+    ax.set_title(f"{s.title}: attitude", fontsize=11)
+    ax.legend(loc="upper right", ncol=2, **LEGEND)
+    return fig
+
+
+FIGURES: dict[str, Callable[[FlightSeries], Figure]] = {
+    "trajectory_3d": figure_trajectory_3d, "top_down": figure_top_down,
+    "tracking_error": figure_tracking_error, "velocity": figure_velocity,
+    "distance": figure_distance, "attitude": figure_attitude,
+}
+
+
+def save_figure(fig: Figure, path: Path, dpi: int = DPI) -> Path:
+    """Save as PNG atomically, then drop the figure's artists so its memory is freed at once."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    fig.clear()
+    return path
+
+
+def plot_flight(log: FlightLog | FlightSeries, out_dir: str | Path, dpi: int = DPI) -> dict[str, Path]:
+    """Write the six PNGs of one flight into ``out_dir``; return {plot name: path}."""
+    s = log if isinstance(log, FlightSeries) else flight_series(log)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return {name: save_figure(FIGURES[name](s), out / f"{name}.png", dpi) for name in PLOT_NAMES}

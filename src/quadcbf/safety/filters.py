@@ -1,0 +1,98 @@
+"""Safety filters as Python objects: the plug-in seam, with any QP solver behind them.
+
+A filter takes the vehicle state, the nominal command and the time, and returns the command
+to apply and what happened (``FilterOutcome``). The built-in filters reuse the compiled row
+builders and hard-case handling of kernel.py, so they behave exactly like the compiled loop;
+they differ only in the solver they call (OSQP, or any ``ProjectionSolver``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from quadcbf.safety.kernel import N_FLAGS, FilterParams, is_stalled, mark_outcome, tie_break_nominal
+from quadcbf.safety.qp_solvers import ProjectionSolver, make_solver
+from quadcbf.safety.rows import KIND_C3BF_ROTOR, rotor_rows, velocity_rows
+from quadcbf.vehicle import VehicleArrays
+
+
+@dataclass
+class FilterOutcome:
+    """Per-call record: barrier values and active rows per obstacle, flags (kernel.FLAG_*), slack."""
+
+    barrier: np.ndarray
+    active: np.ndarray
+    flags: np.ndarray
+    slack: float = 0.0
+
+
+class SafetyFilter(Protocol):
+    """Filters a nominal command: commanded velocity (m/s, world) or rotor thrusts (N)."""
+
+    rotor_level: bool
+
+    def __call__(self, t: float, x: np.ndarray, nominal: np.ndarray,
+                 a_d: np.ndarray) -> tuple[np.ndarray, FilterOutcome]: ...
+
+
+def _outcome(m: int) -> FilterOutcome:
+    return FilterOutcome(np.zeros(m), np.zeros(m, dtype=np.bool_), np.zeros(N_FLAGS))
+
+
+class VelocityFilter:
+    """Velocity-level C3BF or distance CBF: min |u - v_nom|^2 over the commanded velocity."""
+
+    rotor_level = False
+
+    def __init__(self, params: FilterParams, obstacles: np.ndarray, kv_over_m: float,
+                 solver: ProjectionSolver | None = None) -> None:
+        self.params, self.obstacles, self.kv_over_m = params, np.ascontiguousarray(obstacles), kv_over_m
+        self.solver = solver or make_solver("active-set", params.slack_weight)
+        self.lo, self.hi = np.full(3, -params.v_max_m_s), np.full(3, params.v_max_m_s)
+
+    def __call__(self, t, x, nominal, a_d):
+        fp, out = self.params, _outcome(len(self.obstacles))
+        G, b, out.barrier[:], inside = velocity_rows(x, t, a_d, self.obstacles, fp.kind, fp.kappa,
+                                                     fp.safe_extra_m, self.kv_over_m)
+        u, status, out.slack = self.solver.solve(nominal, G, b, self.lo, self.hi)
+        tie = False
+        if is_stalled(u, nominal):
+            biased, tie = tie_break_nominal(x, t, nominal, G, u, b, self.obstacles, fp.safe_extra_m)
+            if tie:
+                u, status, out.slack = self.solver.solve(biased, G, b, self.lo, self.hi)
+        mark_outcome(G, b, u, nominal, inside, status, tie, out.active, out.flags)
+        return u, out
+
+
+class RotorFilter:
+    """Rotor-level C3BF on q = p + l R e3: min |f - f_nom|^2 over the four rotor thrusts."""
+
+    rotor_level = True
+
+    def __init__(self, params: FilterParams, obstacles: np.ndarray, vehicle: VehicleArrays,
+                 solver: ProjectionSolver | None = None) -> None:
+        self.params, self.obstacles, self.vehicle = params, np.ascontiguousarray(obstacles), vehicle
+        self.solver = solver or make_solver("active-set", params.slack_weight)
+        self.lo = np.full(4, vehicle.thrust_coefficient * vehicle.rotor_speed_min_rad_s**2)
+        self.hi = np.full(4, vehicle.thrust_coefficient * vehicle.rotor_speed_max_rad_s**2)
+
+    def __call__(self, t, x, nominal, a_d):
+        fp, out = self.params, _outcome(len(self.obstacles))
+        G, b, out.barrier[:], inside = rotor_rows(x, t, self.obstacles, fp.kappa, fp.safe_extra_m + fp.offset_l_m,
+                                                  fp.offset_l_m, self.vehicle)
+        f, status, out.slack = self.solver.solve(nominal, G, b, self.lo, self.hi)
+        mark_outcome(G, b, f, nominal, inside, status, False, out.active, out.flags)
+        return f, out
+
+
+def make_filter(params: FilterParams, obstacles: np.ndarray, vehicle: VehicleArrays, k_velocity: float,
+                solver: str | ProjectionSolver = "active-set") -> SafetyFilter:
+    """The built-in filter for params.kind with the named (or given) solver."""
+    if isinstance(solver, str):
+        solver = make_solver(solver, params.slack_weight)
+    if params.kind == KIND_C3BF_ROTOR:
+        return RotorFilter(params, obstacles, vehicle, solver)
+    return VelocityFilter(params, obstacles, k_velocity / vehicle.mass_kg, solver)

@@ -1,0 +1,69 @@
+"""The same flight loop in Python, with a plug-in safety filter and physics back-end.
+
+Used for any solver that is not compiled (OSQP), a user's own filter, or another physics
+engine. It calls the compiled controller kernels, so with the built-in filter and back-end it
+reproduces the compiled loop (tests check this to round-off).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from quadcbf.control.allocation import thrusts_to_rotor_speeds
+from quadcbf.control.geometric import REF_ACC, control_step, nominal_velocity
+from quadcbf.dynamics.backend import PhysicsBackend
+from quadcbf.safety.filters import SafetyFilter
+from quadcbf.simulation.log import (
+    CMD_COLLECTIVE,
+    CMD_MOMENTS,
+    CMD_ROTOR_SPEEDS,
+    CMD_SLACK,
+    CMD_THRUSTS,
+    CMD_V_CMD,
+    CMD_V_NOM,
+)
+from quadcbf.vehicle import VehicleArrays
+
+
+def fly_plugins(x0: np.ndarray, ref_table: np.ndarray, dt_control: float, substeps: int, veh: VehicleArrays,
+                gains: np.ndarray, safety_filter: SafetyFilter | None, backend: PhysicsBackend,
+                state_log, command_log, barrier_log, active_log, flags_log) -> np.ndarray:
+    """Fly like ``loop.fly``; returns the filter wall time per tick in microseconds."""
+    time_us = np.zeros(ref_table.shape[0])
+    backend.reset(x0)
+    x = backend.state
+    dt_phys = dt_control / substeps
+    for k in range(ref_table.shape[0]):
+        t = k * dt_control
+        ref = ref_table[k]
+        state_log[k] = x
+        v_nom = nominal_velocity(x, ref, gains)
+        v_cmd, slack, outcome = v_nom, 0.0, None
+        if safety_filter is not None and not safety_filter.rotor_level:
+            start = time.perf_counter()
+            v_cmd, outcome = safety_filter(t, x, v_nom, ref[REF_ACC:REF_ACC + 3])
+            time_us[k] = (time.perf_counter() - start) * 1e6
+        rotor_cmd, thrusts, f, M = control_step(x, ref, np.asarray(v_cmd, dtype=float), gains, veh)
+        if safety_filter is not None and safety_filter.rotor_level:
+            start = time.perf_counter()
+            thrusts, outcome = safety_filter(t, x, thrusts, ref[REF_ACC:REF_ACC + 3])
+            time_us[k] = (time.perf_counter() - start) * 1e6
+            rotor_cmd = thrusts_to_rotor_speeds(thrusts, veh)
+            wrench = veh.allocation @ thrusts
+            f, M = wrench[0], wrench[1:4]
+        if outcome is not None:
+            barrier_log[k], active_log[k], flags_log[k], slack = (outcome.barrier, outcome.active,
+                                                                  outcome.flags, outcome.slack)
+        row = command_log[k]
+        row[CMD_ROTOR_SPEEDS:CMD_ROTOR_SPEEDS + 4] = rotor_cmd
+        row[CMD_THRUSTS:CMD_THRUSTS + 4] = thrusts
+        row[CMD_COLLECTIVE] = f
+        row[CMD_MOMENTS:CMD_MOMENTS + 3] = M
+        row[CMD_V_NOM:CMD_V_NOM + 3] = v_nom
+        row[CMD_V_CMD:CMD_V_CMD + 3] = v_cmd
+        row[CMD_SLACK] = slack
+        for _ in range(substeps):
+            x = backend.step(rotor_cmd, dt_phys)
+    return time_us
