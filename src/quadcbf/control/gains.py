@@ -12,7 +12,7 @@ class ControllerGains:
     """Gains of the SE(3) law; defaults are the Pegasus Iris example's (DESIGN.md section 4).
 
     ``flatness_feedforward``: Omega_d and its derivative from the reference jerk and snap.
-    ``drag_feedforward``: cancel the known body drag at the reference velocity.
+    ``drag_feedforward``: cancel the known body drag at the measured velocity (see geometric.py).
     """
 
     k_position: float = 10.0

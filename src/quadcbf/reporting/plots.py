@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from PIL import Image
 
 from quadcbf.reporting.files import atomic_path
 from quadcbf.reporting.scene import (
@@ -98,7 +99,7 @@ def figure_trajectory_3d(s: FlightSeries) -> Figure:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.set_title(f"{s.title}: 3D trajectory", fontsize=11)
+    ax.set_title(f"{s.title}: 3D trajectory", fontsize=11, y=1.0)
     ax.legend(loc="upper left", **LEGEND)
     return fig
 
@@ -116,12 +117,13 @@ def figure_top_down(s: FlightSeries) -> Figure:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"{s.title}: top-down view (XY, to scale)", fontsize=11)
+    ax.set_title(f"{s.title}: top-down view (XY, to scale)", fontsize=11, y=1.0)
     handles = ax.get_legend_handles_labels()[0] + legend_handles_xy()
-    ax.legend(handles=handles, loc="best" if len(p) < 3000 else "upper left", **LEGEND)
+    ax.legend(handles=handles, loc="best", **LEGEND)
     notes = scene_notes(s)
     if notes:
-        fig.text(0.5, 0.01, "; ".join(notes), ha="center", va="bottom", fontsize=8, color="0.3")
+        fig.subplots_adjust(bottom=0.1 + 0.03 * len(notes))
+        fig.text(0.5, 0.01, "\n".join(notes), ha="center", va="bottom", fontsize=8, color="0.3")
     return fig
 
 
@@ -136,8 +138,8 @@ def figure_tracking_error(s: FlightSeries) -> Figure:
     shade_collisions(ax, t, s.collision)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("position error (m)")
-    ax.set_title(f"{s.title}: tracking error", fontsize=11)
-    ax.legend(loc="upper right", ncol=3, **LEGEND)
+    ax.set_title(f"{s.title}: tracking error", fontsize=11, y=1.0)
+    ax.legend(loc="best", ncol=3, **LEGEND)
     return fig
 
 
@@ -150,12 +152,12 @@ def figure_velocity(s: FlightSeries) -> Figure:
     top.plot(t, s.speed_command_m_s, color="tab:orange", linewidth=1.3, label=cmd_label)
     top.plot(t, s.speed_m_s, color="tab:blue", linewidth=1.0, label="|v| actual")
     top.set_ylabel("speed (m/s)")
-    top.set_title(f"{s.title}: velocity", fontsize=11)
-    top.legend(loc="upper right", **LEGEND)
+    top.set_title(f"{s.title}: velocity", fontsize=11, y=1.0)
+    top.legend(loc="best", **LEGEND)
     bottom.plot(t, s.correction_m_s, color="tab:purple", linewidth=1.1, label="|v_cmd - v_nom| correction")
     bottom.set_ylabel("correction (m/s)")
     bottom.set_xlabel("time (s)")
-    bottom.legend(loc="upper right", **LEGEND)
+    bottom.legend(loc="best", **LEGEND)
     top.tick_params(labelbottom=False)
     return fig
 
@@ -175,7 +177,7 @@ def figure_distance(s: FlightSeries) -> Figure:
     """Centre distance to the nearest obstacle against the safe radius, and the clearance; contact shaded."""
     fig, (top, bottom) = new_figure((6.4, 5.0), rows=2)
     t = s.time_s
-    top.set_title(f"{s.title}: distance to the nearest obstacle", fontsize=11)
+    top.set_title(f"{s.title}: distance to the nearest obstacle", fontsize=11, y=1.0)
     if not s.obstacles:
         top.text(0.5, 0.5, "no obstacles in this scenario", ha="center", va="center", transform=top.transAxes)
         return fig
@@ -184,7 +186,7 @@ def figure_distance(s: FlightSeries) -> Figure:
     shade_collisions(top, t, s.collision)
     top.set_ylabel("distance (m)")
     top.set_ylim(bottom=0.0)
-    top.legend(loc="upper right", **LEGEND)
+    top.legend(loc="best", **LEGEND)
     bottom.plot(t, s.clearance_m, color="tab:green", linewidth=1.4, label="clearance (vehicle sphere to surface)")
     bottom.axhline(0.0, color="darkred", linewidth=1.0)
     if s.filter != "none" and s.margin_m > 0:
@@ -196,7 +198,7 @@ def figure_distance(s: FlightSeries) -> Figure:
                 label=f"min {s.clearance_m[k]:.3f} m at {t[k]:.2f} s")
     bottom.set_ylabel("clearance (m)")
     bottom.set_xlabel("time (s)")
-    bottom.legend(loc="upper right", **LEGEND)
+    bottom.legend(loc="best", **LEGEND)
     top.tick_params(labelbottom=False)
     return fig
 
@@ -211,8 +213,8 @@ def figure_attitude(s: FlightSeries) -> Figure:
     ax.plot(t, s.yaw_reference_deg, color="tab:blue", linestyle=":", linewidth=1.0, label="yaw reference")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("angle (deg)")
-    ax.set_title(f"{s.title}: attitude", fontsize=11)
-    ax.legend(loc="upper right", ncol=2, **LEGEND)
+    ax.set_title(f"{s.title}: attitude", fontsize=11, y=1.0)
+    ax.legend(loc="best", ncol=2, **LEGEND)
     return fig
 
 
@@ -223,10 +225,19 @@ FIGURES: dict[str, Callable[[FlightSeries], Figure]] = {
 }
 
 
+def figure_image(fig: Figure, dpi: int = DPI) -> Image.Image:
+    """Render with Agg and reduce to a 256-colour palette: a third of the bytes, no visible loss on plots."""
+    fig.set_dpi(dpi)
+    fig.canvas.draw()
+    rgb = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
+    return rgb.quantize(256, method=Image.Quantize.FASTOCTREE)
+
+
 def save_figure(fig: Figure, path: Path, dpi: int = DPI) -> Path:
     """Save as PNG atomically, then drop the figure's artists so its memory is freed at once."""
+    image = figure_image(fig, dpi)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png")
+        image.save(tmp, format="PNG")
     fig.clear()
     return path
 

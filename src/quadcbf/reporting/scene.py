@@ -79,6 +79,8 @@ def draw_obstacles_xy(ax: Axes, s: FlightSeries, t_s: float | None = None) -> li
 def scene_notes(s: FlightSeries) -> list[str]:
     """Short legend notes the shapes cannot say themselves (moving, tilted)."""
     notes = []
+    if any(ob.shape == "sphere" for ob in s.obstacles):
+        notes.append("spheres drawn at their widest (equator); a path may pass above or below")
     if any(is_moving(ob) for ob in s.obstacles):
         notes.append("moving obstacle: dotted = start, filled = end, arrow = path")
     if any(not is_vertical(ob) for ob in s.obstacles):

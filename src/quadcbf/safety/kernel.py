@@ -6,7 +6,7 @@ Hard cases (each reported per step through the returned flags):
 - inside a safe radius: that obstacle's row becomes an escape condition (barriers.py);
 - head-on deadlock (velocity level): when the filter blocks progress, i.e. the safe command
   keeps less than STALL_RATIO of a nominal speed above STALL_MIN_SPEED_M_S, the nominal is
-  re-solved with a lateral bias of TIE_BREAK_GAIN |v_nom| towards the vehicle's right of the
+  re-solved with a lateral bias of TIE_BREAK_GAIN |v_nom| (at most TIE_BREAK_MAX_M_S) towards the vehicle's right of the
   blocking obstacle (direction p_rel x e3, or p_rel x e1 for an obstacle straight above or
   below). The cone then opens on that side and the vehicle passes by the right.
 """
@@ -26,6 +26,7 @@ from quadcbf.safety.rows import KIND_C3BF_ROTOR, rotor_rows, velocity_rows
 STALL_MIN_SPEED_M_S = 0.2
 STALL_RATIO = 0.25
 TIE_BREAK_GAIN = 0.5
+TIE_BREAK_MAX_M_S = 1.0
 ACTIVE_TOL = 1e-7
 
 FLAG_CHANGED, FLAG_INFEASIBLE, FLAG_TIE_BREAK, FLAG_INSIDE = 0, 1, 2, 3
@@ -75,7 +76,7 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, safe_extra_m):
     if best < 0:
         return w_nom.copy(), False
     p_rel = relative_state(x[0:3], x[3:6], obstacles[best], t)[0]
-    return w_nom + TIE_BREAK_GAIN * norm3(w_nom) * right_of(p_rel), True
+    return w_nom + min(TIE_BREAK_GAIN * norm3(w_nom), TIE_BREAK_MAX_M_S) * right_of(p_rel), True
 
 
 @njit(cache=True)

@@ -6,7 +6,7 @@ The filter solves, every control step,
 
 with n = 3 or 4 variables and a handful of rows. The Hessian is the identity, so the unconstrained
 minimiser is x_nom and the Goldfarb-Idnani dual method starts there with an empty active set: a
-feasible x_nom is returned untouched after one scan of the rows. See `solve_projection_qp`.
+feasible x_nom is returned untouched (after one exact check, no workspace). See `solve_projection_qp`.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ STATUS_SOLVED = 0
 STATUS_RELAXED = 1
 """Hard problem infeasible; x is the optimum of the slack-relaxed problem (slack > 0 in general)."""
 STATUS_MAX_ITER = 2
-"""Iteration cap hit (numerical pathology, never seen in tests); x is the last iterate clipped to the box."""
+"""Numerical failure (iteration cap, or the always-feasible relaxed problem judged infeasible); never seen
+in tests. x is the last iterate clipped to the box, finite."""
 
 TOL_FEAS = 1e-12
 """Relative feasibility tolerance: a unit row is violated if a.x - b > TOL_FEAS (S + sum_j |a_j x_j|)."""
@@ -200,13 +201,28 @@ def _fill_box(lo, hi, n, nv, row0, A, bb, use) -> None:
 
 
 @njit(cache=True)
+def _nominal_feasible(x_nom, G, b, lo, hi) -> bool:
+    """Exact check that x_nom satisfies every row and the box (then it is the optimum)."""
+    for j in range(x_nom.shape[0]):
+        if not (lo[j] <= x_nom[j] <= hi[j]):
+            return False
+    for i in range(G.shape[0]):
+        s = 0.0
+        for c in range(x_nom.shape[0]):
+            s += G[i, c] * x_nom[c]
+        if not s <= b[i]:
+            return False
+    return True
+
+
+@njit(cache=True)
 def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
     """Project x_nom onto {G x <= b, lo <= x <= hi}; relax G x <= b with one slack if that set is empty.
 
     Returns (x, status, slack): status 0 (STATUS_SOLVED) = exact optimum of the hard problem, slack 0.0;
     status 1 (STATUS_RELAXED) = hard problem infeasible, x and slack s >= 0 solve
         min |x - x_nom|^2 + slack_weight s^2   s.t.   G x - s <= b,  lo <= x <= hi  (box hard);
-    status 2 (STATUS_MAX_ITER) = iteration cap hit (not observed), x = last iterate clipped to the box.
+    status 2 (STATUS_MAX_ITER) = numerical failure (not observed), x = last iterate clipped to the box.
     x is always finite (for finite inputs) and within [lo, hi] (it is clipped, which moves it by at most
     the feasibility tolerance). A feasible x_nom is returned bitwise unchanged.
 
@@ -223,26 +239,38 @@ def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
 
     Tolerances: a unit row is violated when a.x - b > TOL_FEAS (S + sum_j |a_j x_j|), S = max of
     |x_nom|, finite |lo|, |hi| and |b_i|/|G_i| (scale-invariant); dependency threshold TOL_DEP on |z|;
-    iteration cap 10 (rows + n) + 20. Inputs must be finite except b_i = +inf, lo_j = -inf, hi_j = +inf.
+    iteration cap 10 (rows + n) + 20. Inputs must be finite except b_i = +inf, lo_j = -inf, hi_j = +inf;
+    0 < slack_weight <= 1e12 (so the slack column 1/sqrt(w) stays far above TOL_DEP).
     The slack is in the units of the rows as given (normalise rows upstream for a metric meaning).
     """
     n = x_nom.shape[0]
     m = G.shape[0]
     if b.shape[0] != m or lo.shape[0] != n or hi.shape[0] != n or (m > 0 and G.shape[1] != n):
         raise ValueError("solve_projection_qp: inconsistent shapes")
-    if not (slack_weight > 0.0 and np.isfinite(slack_weight)):
-        raise ValueError("solve_projection_qp: slack_weight must be positive and finite")
+    if not (0.0 < slack_weight <= 1e12):
+        raise ValueError("solve_projection_qp: slack_weight must be in (0, 1e12]")
+    out = np.empty(n)
+    if _nominal_feasible(x_nom, G, b, lo, hi):  # common case: nothing to do, no workspace needed
+        for j in range(n):
+            out[j] = x_nom[j]
+        return out, STATUS_SOLVED, 0.0
+    # One float workspace for everything (allocation dominates the cost of these tiny problems).
     nvm = n + 1
     nrm_ = m + 2 * n + 1
-    A = np.zeros((nrm_, nvm))
-    bb = np.empty(nrm_)
-    use = np.empty(nrm_, dtype=np.bool_)
-    Q = np.empty((nvm, nvm))
-    R = np.empty((nvm, nvm))
-    act = np.empty(nvm, dtype=np.int64)
-    vec = np.empty((6, nvm))  # x0, x, u, d, r, z
+    ws = np.empty(nrm_ * nvm + nrm_ + 2 * nvm * nvm + 6 * nvm)
+    A = ws[: nrm_ * nvm].reshape((nrm_, nvm))
+    o = nrm_ * nvm
+    bb = ws[o : o + nrm_]
+    o += nrm_
+    Q = ws[o : o + nvm * nvm].reshape((nvm, nvm))
+    o += nvm * nvm
+    R = ws[o : o + nvm * nvm].reshape((nvm, nvm))
+    o += nvm * nvm
+    vec = ws[o:].reshape((6, nvm))  # x0, x, u, d, r, z
     x0 = vec[0]
     x = vec[1]
+    use = np.empty(nrm_, dtype=np.bool_)
+    act = np.empty(nvm, dtype=np.int64)
 
     scale = 0.0
     for j in range(n):
@@ -298,9 +326,8 @@ def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
         use[nr] = True
         code, _ = _dual_active_set(x0, A, bb, use, nr + 1, nvm, scale, maxit, x, Q, R, act, vec[2],
                                    vec[3], vec[4], vec[5])
-        status = STATUS_RELAXED if code != 2 else STATUS_MAX_ITER
+        status = STATUS_RELAXED if code == 0 else STATUS_MAX_ITER
         slack = max(x[n], 0.0) * isw
-    out = np.empty(n)
     for j in range(n):
         out[j] = min(max(x[j], lo[j]), hi[j])
     return out, status, slack

@@ -23,7 +23,14 @@ from quadcbf.safety.relative import fallback_direction, relative_state
 from quadcbf.vehicle import GRAVITY_M_S2
 
 KIND_NONE, KIND_C3BF, KIND_C3BF_ROTOR, KIND_DISTANCE = 0, 1, 2, 3
-SMOOTHING_EPS_M_S = 1e-3  # smoothing of |v_rel| in the collision cone
+# Smoothing of |v_rel| in the collision cone, sqrt(|v_rel|^2 + eps^2). It keeps the row's normal
+# well defined near v_rel = 0 (where v_rel/|v_rel| would jump) and stays safe: a head-on approach
+# is allowed only at |v_rel| <= eps sqrt(|p_rel|^2 - r^2) / r, which is zero on the safe radius
+# (where h = p_rel . v_rel >= 0 forbids closing). The exact cone (eps -> 0) forbids a vehicle at
+# rest from accelerating towards any obstacle, however far: with several obstacles ahead that
+# stalls the flight (measured on sec7_three_cylinders: 1e-3 stalled for the whole flight, 0.1 left
+# 4.9 m to the goal, 0.5 reached it). 0.5 m/s is a braking envelope of s >= 1.6 |v| at r = 0.8 m.
+SMOOTHING_EPS_M_S = 0.5
 ESCAPE_SPEED_M_S = 0.5  # separation rate demanded when already inside a safe radius
 
 

@@ -1,0 +1,111 @@
+"""A short plain-language reading of the results, computed from the metrics (never written by hand).
+
+The sentences compare each safety filter with the unfiltered baseline over all scenarios: how many
+collide, the clearance kept, infeasible steps, what the filter costs in tracking and in time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from statistics import median
+
+BASELINE = "none"
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def _names(flights: Sequence[dict]) -> str:
+    return ", ".join(str(m["scenario"]) for m in flights)
+
+
+def filters_in_order(metrics_list: Sequence[dict]) -> list[str]:
+    """Filter names in order of first appearance, the baseline first."""
+    names = list(dict.fromkeys(str(m["filter"]) for m in metrics_list))
+    return sorted(names, key=lambda f: f != BASELINE)
+
+
+def _by_filter(metrics_list: Sequence[dict], name: str) -> list[dict]:
+    return [m for m in metrics_list if m["filter"] == name]
+
+
+def baseline_sentence(flights: Sequence[dict]) -> str:
+    hits = [m for m in flights if m.get("collision")]
+    if not hits:
+        return f"Without a filter the vehicle collides in none of the {_plural(len(flights), 'scenario')}."
+    return (f"Without a filter the vehicle collides in {len(hits)} of {_plural(len(flights), 'scenario')} "
+            f"({_names(hits)}).")
+
+
+def _clearance_range(flights: Sequence[dict]) -> str:
+    with_obstacles = [m for m in flights if m.get("min_clearance_m") is not None]
+    if not with_obstacles:
+        return ""
+    lo = min(with_obstacles, key=lambda m: m["min_clearance_m"])
+    hi = max(with_obstacles, key=lambda m: m["min_clearance_m"])
+    if len(with_obstacles) == 1:
+        return f"the minimum clearance is {lo['min_clearance_m']:.3f} m ({lo['scenario']})"
+    return (f"the minimum clearance ranges from {lo['min_clearance_m']:.3f} m ({lo['scenario']}) to "
+            f"{hi['min_clearance_m']:.3f} m ({hi['scenario']})")
+
+
+def safety_sentence(name: str, flights: Sequence[dict]) -> str:
+    hits = [m for m in flights if m.get("collision")]
+    safe = [m for m in flights if not m.get("collision")]
+    total = _plural(len(flights), "scenario")
+    if not hits:
+        clearance = _clearance_range(flights)
+        tail = f"; {clearance}, positive in every one" if clearance else ""
+        return f"With {name} the vehicle collides in none of the {total}{tail}."
+    details = "; ".join(
+        f"{m['scenario']}: first contact at {m['first_collision_time_s']:.2f} s, "
+        f"clearance down to {m['min_clearance_m']:.3f} m" for m in hits)
+    text = f"With {name} the vehicle still collides in {len(hits)} of {total} ({details})"
+    if safe and _clearance_range(safe):
+        text += f"; in the other {_plural(len(safe), 'scenario')} {_clearance_range(safe)}"
+    return text + "."
+
+
+def infeasible_sentence(name: str, flights: Sequence[dict]) -> str:
+    steps = sum(int(m.get("infeasible_steps") or 0) for m in flights)
+    if steps == 0:
+        return f"The {name} constraints were feasible at every control step."
+    where = [m for m in flights if m.get("infeasible_steps")]
+    return (f"The {name} constraints were infeasible (relaxed by the slack) on {_plural(steps, 'step')}, in "
+            f"{_names(where)}.")
+
+
+def cost_sentence(name: str, flights: Sequence[dict], baseline: Sequence[dict]) -> str:
+    mae = median(m["mae_m"] for m in flights)
+    text = f"Median tracking MAE with {name} is {mae:.3f} m"
+    if baseline:
+        text += f" against {median(m['mae_m'] for m in baseline):.3f} m without a filter"
+    active = median(m.get("filter_active_fraction", 0.0) for m in flights)
+    correction = max(m.get("max_velocity_correction_m_s", 0.0) for m in flights)
+    return (text + f"; the filter changed the command on a median {100 * active:.0f}% of steps, "
+            f"by at most {correction:.2f} m/s.")
+
+
+def timing_sentence(name: str, flights: Sequence[dict]) -> str:
+    timed = [m["filter_time_us"] for m in flights if m.get("filter_time_us")]
+    if not timed:
+        return ""
+    return (f"One {name} call took {median(t['mean'] for t in timed):.1f} µs on average (median over scenarios); "
+            f"the 99th percentile is at most {max(t['p99'] for t in timed):.1f} µs and the slowest single call "
+            f"{max(t['max'] for t in timed):.0f} µs.")
+
+
+def reading(metrics_list: Sequence[dict]) -> list[str]:
+    """Sentences summarising the comparison, one idea each."""
+    if not metrics_list:
+        return ["No flights to report."]
+    baseline = _by_filter(metrics_list, BASELINE)
+    sentences = [baseline_sentence(baseline)] if baseline else []
+    for name in filters_in_order(metrics_list):
+        if name == BASELINE:
+            continue
+        flights = _by_filter(metrics_list, name)
+        sentences += [safety_sentence(name, flights), infeasible_sentence(name, flights),
+                      cost_sentence(name, flights, baseline), timing_sentence(name, flights)]
+    return [s for s in sentences if s]
