@@ -71,13 +71,14 @@ def simulate(scenario: Scenario, filter_name: str | None = None, solver: str | N
     cycle_counts = np.zeros(n, dtype=np.int64)
     fp = filter_params(scenario.safety, scenario.vehicle_radius_m)
     x0 = initial_vector(scenario)
+    counter_rate = cycles_per_second()  # calibrated once per process, outside the timed flight
     start = time.perf_counter()
     compiled = safety_filter is None and backend is None and (
         scenario.safety.solver == "active-set" or scenario.safety.filter == "none")
     if compiled:
         fly(x0, ref, 1.0 / scenario.control_hz, substeps, scenario.vehicle.arrays(),
             scenario.gains.array(), obstacles, fp, state, command, barrier, active, flags, cycle_counts)
-        filter_time_us = cycle_counts / cycles_per_second() * 1e6
+        filter_time_us = cycle_counts / counter_rate * 1e6
     else:
         veh = scenario.vehicle.arrays()
         if safety_filter is None and scenario.safety.filter != "none":

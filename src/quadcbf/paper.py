@@ -1,0 +1,93 @@
+"""Reproduce the seed paper: every scenario with each filter, tables, six plots per flight, report.
+
+Results are written as they finish (each flight's data, metrics and plots, and results.json
+rewritten atomically after every flight), so an interrupted campaign keeps what it completed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from quadcbf.scenarios.library import PAPER_SCENARIOS, shipped_scenarios
+from quadcbf.scenarios.loader import load_scenario
+from quadcbf.scenarios.model import Scenario
+from quadcbf.simulation.log import write_json_atomic
+from quadcbf.simulation.metrics import flight_metrics
+from quadcbf.simulation.runner import simulate
+from quadcbf.vehicle import GRAVITY_M_S2
+
+DEFAULT_FILTERS = ("none", "c3bf")
+
+
+def save_flight(log, out_dir: Path, plots: bool = True, video: bool = False) -> dict:
+    """Write flight.npz, metrics.json and (optionally) the six plots and an animation to out_dir."""
+    from quadcbf.reporting.plots import plot_flight
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log.save(out_dir / "flight.npz")
+    metrics = flight_metrics(log)
+    write_json_atomic(out_dir / "metrics.json", metrics)
+    record = {"scenario": metrics["scenario"], "filter": metrics["filter"], "dir": str(out_dir), "plots": {}}
+    if plots:
+        record["plots"] = {k: str(v) for k, v in plot_flight(log, out_dir).items()}
+    if video:
+        from quadcbf.reporting.animation import animate_flight
+
+        paths = animate_flight(log, out_dir / "animation.gif")
+        record["animation"] = str(paths[0]) if paths else None
+    return record | {"metrics": metrics}
+
+
+def edge_case_note(scenario: Scenario, metrics_by_filter: dict[str, dict]) -> str:
+    """Why the edge case collides: the deceleration needed against what the rotors can give."""
+    ob = scenario.obstacles[0]
+    speed = float(np.linalg.norm(scenario.initial_velocity_m_s))
+    safe_radius = ob.radius_m + scenario.vehicle_radius_m
+    gap = float(np.linalg.norm(ob.center_m - scenario.initial_position_m)) - safe_radius
+    needed = speed**2 / (2.0 * gap)
+    thrust_acc = 4 * scenario.vehicle.max_rotor_thrust_n / scenario.vehicle.mass_kg
+    available = float(np.sqrt(max(thrust_acc**2 - GRAVITY_M_S2**2, 0.0)))
+    outcome = "; ".join(
+        f"{name}: {'collision' if m['collision'] else 'no collision'}, min clearance {m['min_clearance_m']:.2f} m"
+        for name, m in metrics_by_filter.items())
+    return (f"The vehicle starts {gap:.2f} m from the safe radius ({safe_radius:.2f} m) of the sphere, moving "
+            f"towards it at {speed:.1f} m/s. Stopping in that distance needs v^2/(2 d) = {needed:.1f} m/s^2 of "
+            f"deceleration; with all four rotors at full thrust the {scenario.vehicle.name} can give at most "
+            f"{available:.1f} m/s^2 horizontally while holding its weight, before the attitude has even turned. "
+            f"The state is outside the recoverable set, so no safety filter can prevent the collision. "
+            f"Outcome per filter: {outcome}.")
+
+
+def run_paper(out_dir: str | Path, filters: Sequence[str] = DEFAULT_FILTERS, plots: bool = True,
+              video: bool = True, progress: Callable[[str], None] | None = None) -> list[dict]:
+    """Fly every paper scenario with every filter; write results, tables, plots and report.html."""
+    from quadcbf.reporting.files import write_text_atomic
+    from quadcbf.reporting.html_report import write_report
+    from quadcbf.reporting.tables import tables_markdown, write_table_csvs
+
+    out = Path(out_dir)
+    library = shipped_scenarios()
+    scenarios = [load_scenario(library[name]) for name in PAPER_SCENARIOS]
+    flights, results, edge = [], [], {}
+    for scenario in scenarios:
+        for name in filters:
+            if progress:
+                progress(f"{scenario.name} / {name}")
+            log = simulate(scenario, name)
+            record = save_flight(log, out / scenario.name / name, plots, video and name != "none")
+            results.append(record.pop("metrics"))
+            flights.append(record)
+            write_json_atomic(out / "results.json", results)
+            if scenario.name == "edge_close_obstacle":
+                edge[name] = results[-1]
+    edge_scenario = next(s for s in scenarios if s.name == "edge_close_obstacle")
+    if "c3bf-rotor" not in edge:
+        edge["c3bf-rotor"] = flight_metrics(simulate(edge_scenario, "c3bf-rotor"))
+    notes = {"The edge case: why the collision is unavoidable": edge_case_note(edge_scenario, edge)}
+    write_text_atomic(out / "tables.md", tables_markdown(results))
+    write_table_csvs(results, out)
+    write_report(out, results, flights, notes)
+    return results

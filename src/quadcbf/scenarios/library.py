@@ -1,0 +1,25 @@
+"""The scenario files shipped with quadcbf, found by name or by path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+LIBRARY_DIR = Path(__file__).resolve().parent
+PAPER_SCENARIOS = ("sec6_two_spheres", "sec7_two_spheres", "sec7_three_spheres", "sec7_two_cylinders",
+                   "sec7_three_cylinders", "edge_close_obstacle")
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    return {p.stem: p for p in sorted(LIBRARY_DIR.glob("*.toml"))}
+
+
+def resolve_scenario(name_or_path: str | Path) -> Path:
+    """A path to an existing file, or the shipped scenario of that name (with or without .toml)."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = shipped_scenarios()
+    stem = path.name[:-5] if path.name.endswith(".toml") else path.name
+    if stem in shipped and len(path.parts) == 1:
+        return shipped[stem]
+    return path  # the loader reports the missing file with its name
