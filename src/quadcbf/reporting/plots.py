@@ -41,7 +41,7 @@ def new_figure(size: tuple[float, float] = (6.4, 4.4), rows: int = 1) -> tuple[F
     FigureCanvasAgg(fig)
     axes = [fig.add_subplot(rows, 1, 1)]
     axes += [fig.add_subplot(rows, 1, i + 1, sharex=axes[0]) for i in range(1, rows)]
-    fig.subplots_adjust(left=0.11, right=0.97, top=0.9, bottom=0.11, hspace=0.12)
+    fig.subplots_adjust(left=0.14, right=0.97, top=0.9, bottom=0.11, hspace=0.12)
     for ax in axes:
         ax.grid(True, color="0.9", linewidth=0.6)
     return fig, axes
@@ -63,7 +63,7 @@ def _equal_3d_limits(ax: Axes, points: np.ndarray, min_fraction: float = 0.3) ->
     ax.set_xlim(mid[0] - span[0] / 2, mid[0] + span[0] / 2)
     ax.set_ylim(mid[1] - span[1] / 2, mid[1] + span[1] / 2)
     ax.set_zlim(mid[2] - span[2] / 2, mid[2] + span[2] / 2)
-    ax.set_box_aspect(tuple(span))
+    ax.set_box_aspect(tuple(span), zoom=0.98)
 
 
 def _wireframes_3d(ax: Axes, s: FlightSeries) -> np.ndarray:
@@ -85,10 +85,10 @@ def _wireframes_3d(ax: Axes, s: FlightSeries) -> np.ndarray:
 
 def figure_trajectory_3d(s: FlightSeries) -> Figure:
     """Flown path against the reference in 3D, obstacles as wireframes, equal axis scaling."""
-    fig = Figure(figsize=(6.4, 5.2))
+    fig = Figure(figsize=(6.4, 5.0))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
-    fig.subplots_adjust(left=0.0, right=1.0, top=0.93, bottom=0.02)
+    fig.subplots_adjust(left=-0.04, right=0.96, top=1.02, bottom=0.0)
     p, r = s.position_m, s.reference_m
     ax.plot(r[:, 0], r[:, 1], r[:, 2], label="reference", **REFERENCE_STYLE)
     ax.plot(p[:, 0], p[:, 1], p[:, 2], label="flown", **FLOWN_STYLE)
@@ -99,8 +99,8 @@ def figure_trajectory_3d(s: FlightSeries) -> Figure:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.set_title(f"{s.title}: 3D trajectory", fontsize=11, y=1.0)
-    ax.legend(loc="upper left", **LEGEND)
+    fig.suptitle(f"{s.title}: 3D trajectory", fontsize=11, y=0.97)
+    fig.legend(loc="upper left", bbox_to_anchor=(0.01, 0.93), **LEGEND)
     return fig
 
 
@@ -144,21 +144,29 @@ def figure_tracking_error(s: FlightSeries) -> Figure:
 
 
 def figure_velocity(s: FlightSeries) -> Figure:
-    """Speed of the nominal and of the commanded (safe) velocity, the actual speed, and their difference."""
-    fig, (top, bottom) = new_figure((6.4, 5.0), rows=2)
-    t = s.time_s
+    """Speed of the nominal and of the commanded (safe) velocity, the actual speed, and (filtered) their gap.
+
+    Without a filter the command is the nominal velocity, so the correction panel would be a flat zero
+    and is left out.
+    """
+    filtered = s.filter != "none"
+    fig, axes = new_figure((6.4, 5.0), rows=2) if filtered else new_figure()
+    top, t = axes[0], s.time_s
     top.plot(t, s.speed_nominal_m_s, color="0.4", linestyle="--", linewidth=1.3, label="|v_nom| nominal")
-    cmd_label = "|v_cmd| commanded (safe)" if s.filter != "none" else "|v_cmd| commanded (= nominal)"
+    cmd_label = "|v_cmd| commanded (safe)" if filtered else "|v_cmd| commanded (= nominal, no filter)"
     top.plot(t, s.speed_command_m_s, color="tab:orange", linewidth=1.3, label=cmd_label)
     top.plot(t, s.speed_m_s, color="tab:blue", linewidth=1.0, label="|v| actual")
     top.set_ylabel("speed (m/s)")
     top.set_title(f"{s.title}: velocity", fontsize=11, y=1.0)
     top.legend(loc="best", **LEGEND)
-    bottom.plot(t, s.correction_m_s, color="tab:purple", linewidth=1.1, label="|v_cmd - v_nom| correction")
-    bottom.set_ylabel("correction (m/s)")
-    bottom.set_xlabel("time (s)")
-    bottom.legend(loc="best", **LEGEND)
-    top.tick_params(labelbottom=False)
+    axes[-1].set_xlabel("time (s)")
+    if filtered:
+        bottom = axes[1]
+        bottom.plot(t, s.correction_m_s, color="tab:purple", linewidth=1.1, label="|v_cmd - v_nom| correction")
+        bottom.set_ylim(bottom=0.0)
+        bottom.set_ylabel("correction (m/s)")
+        bottom.legend(loc="best", **LEGEND)
+        top.tick_params(labelbottom=False)
     return fig
 
 
@@ -175,12 +183,17 @@ def _safe_radius_line(ax: Axes, s: FlightSeries) -> None:
 
 def figure_distance(s: FlightSeries) -> Figure:
     """Centre distance to the nearest obstacle against the safe radius, and the clearance; contact shaded."""
+    title = f"{s.title}: distance to the nearest obstacle"
+    if not s.obstacles:
+        fig, (ax,) = new_figure()
+        ax.set_title(title, fontsize=11, y=1.0)
+        ax.text(0.5, 0.5, "no obstacles in this scenario", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xlim(s.t_start_s, s.t_end_s)
+        ax.set_xlabel("time (s)")
+        return fig
     fig, (top, bottom) = new_figure((6.4, 5.0), rows=2)
     t = s.time_s
-    top.set_title(f"{s.title}: distance to the nearest obstacle", fontsize=11, y=1.0)
-    if not s.obstacles:
-        top.text(0.5, 0.5, "no obstacles in this scenario", ha="center", va="center", transform=top.transAxes)
-        return fig
+    top.set_title(title, fontsize=11, y=1.0)
     top.plot(t, s.nearest_center_m, color="tab:blue", linewidth=1.4, label="centre distance")
     _safe_radius_line(top, s)
     shade_collisions(top, t, s.collision)

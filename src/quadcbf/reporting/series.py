@@ -20,12 +20,10 @@ MAX_POINTS = 2000
 
 
 def sample_index(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
-    """Indices of an even subsample of n samples (all of them when n <= max_points), keeping the last."""
+    """Indices of at most max_points evenly spaced samples of n (all when n <= max_points), first and last kept."""
     if n <= max_points:
         return np.arange(n)
-    stride = int(np.ceil(n / max_points))
-    idx = np.arange(0, n, stride)
-    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
+    return np.unique(np.round(np.linspace(0, n - 1, max(max_points, 2))).astype(int))
 
 
 def filter_label(name: str) -> str:
