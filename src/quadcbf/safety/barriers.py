@@ -13,8 +13,8 @@ Distance, second order (HOCBF): h0 = |p_rel|^2 - r^2, psi1 = h0' + kappa h0,
     condition psi1' + kappa psi1 >= 0 -> g = 2 p_rel, c0 = 2|v_rel|^2 + 4 kappa p_rel.v_rel + kappa^2 h0
 
 Inside the safe radius (|p_rel| <= r) h is undefined; both barriers switch to an escape
-condition on the separation d = |p_rel|: d'' >= kappa (v_escape - d'), which drives the
-separation rate up to v_escape.
+condition on the separation d = |p_rel|: d'' >= k_e (v_escape - d'), which drives the
+separation rate up to v_escape at the escape gain k_e (rows.py), faster than kappa.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def distance_condition(p_rel, v_rel, r, kappa):
 
 @njit(cache=True)
 def escape_condition(p_rel, v_rel, direction, kappa, v_escape):
-    """(d - 0 placeholder h, g, c0) of d'' >= kappa (v_escape - d'), with d' = direction . v_rel.
+    """(h, g, c0) of d'' >= kappa (v_escape - d'), with d' = direction . v_rel.
 
     ``direction`` is the unit vector from the vehicle towards the obstacle's nearest axis point.
     The returned h is the separation rate minus v_escape (negative while escaping).

@@ -69,13 +69,13 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, safe_extra_m):
     best_gap = np.inf
     for i in range(G.shape[0]):
         if G[i] @ u >= b[i] - 1e-6:
-            p_rel, _, _, r_ob = relative_state(x[0:3], x[3:6], obstacles[i], t)
+            p_rel, _, _, r_ob = relative_state(x[0:3], x[3:6], obstacles[i], t, safe_extra_m)
             gap = norm3(p_rel) - r_ob - safe_extra_m
             if gap < best_gap:
                 best_gap, best = gap, i
     if best < 0:
         return w_nom.copy(), False
-    p_rel = relative_state(x[0:3], x[3:6], obstacles[best], t)[0]
+    p_rel = relative_state(x[0:3], x[3:6], obstacles[best], t, safe_extra_m)[0]
     return w_nom + min(TIE_BREAK_GAIN * norm3(w_nom), TIE_BREAK_MAX_M_S) * right_of(p_rel), True
 
 

@@ -58,7 +58,7 @@ def _qr_rebuild(A, act, k, nv, Q, R) -> None:
 
 
 @njit(cache=True)
-def _dual_active_set(x0, A, bb, use, nr, nv, scale, maxit, x, Q, R, act, u, d, r, z):
+def _dual_active_set(x0, A, bb, use, nr, nv, scale, tol_dep, maxit, x, Q, R, act, u, d, r, z):
     """Goldfarb-Idnani dual active-set projection of x0 onto {y: A[i] y <= bb[i] for used rows i}.
 
     Rows must be unit-normalised. Returns (code, iterations): 0 optimal, 1 infeasible, 2 cap hit.
@@ -115,7 +115,7 @@ def _dual_active_set(x0, A, bb, use, nr, nv, scale, maxit, x, Q, R, act, u, d, r
             zz = 0.0
             for c in range(nv):
                 zz += z[c] * z[c]
-            moving = np.sqrt(zz) > TOL_DEP
+            moving = np.sqrt(zz) > tol_dep
             # r = R^{-1} d: how the active multipliers must change per unit of u_p.
             for i in range(k - 1, -1, -1):
                 s = d[i]
@@ -238,9 +238,11 @@ def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
     is always feasible because lo <= hi.
 
     Tolerances: a unit row is violated when a.x - b > TOL_FEAS (S + sum_j |a_j x_j|), S = max of
-    |x_nom|, finite |lo|, |hi| and |b_i|/|G_i| (scale-invariant); dependency threshold TOL_DEP on |z|;
+    |x_nom|, finite |lo|, |hi| and |b_i|/|G_i| (scale-invariant); dependency threshold TOL_DEP on |z|
+    (relaxed problem: down to 1e-3 of its smallest unit slack entry, not below 1e-14);
     iteration cap 10 (rows + n) + 20. Inputs must be finite except b_i = +inf, lo_j = -inf, hi_j = +inf;
-    0 < slack_weight <= 1e12 (so the slack column 1/sqrt(w) stays far above TOL_DEP).
+    0 < slack_weight <= 1e12. Rows of very different norms make the relaxed problem ill-conditioned
+    (its slack is in raw row units): normalise rows upstream.
     The slack is in the units of the rows as given (normalise rows upstream for a metric meaning).
     """
     n = x_nom.shape[0]
@@ -300,19 +302,21 @@ def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
     maxit = 10 * (nr + nvm) + 20
     code = 1
     if not hard_infeasible:
-        code, _ = _dual_active_set(x0, A, bb, use, nr, n, scale, maxit, x, Q, R, act, vec[2], vec[3],
-                                   vec[4], vec[5])
+        code, _ = _dual_active_set(x0, A, bb, use, nr, n, scale, TOL_DEP, maxit, x, Q, R, act, vec[2],
+                                   vec[3], vec[4], vec[5])
     slack = 0.0
     status = STATUS_SOLVED if code == 0 else STATUS_MAX_ITER
     if code == 1:
         # Relaxed problem in (x, s'), s' = sqrt(w) s: rows [G_i, -1/sqrt(w)] <= b_i, box, -s' <= 0.
         isw = 1.0 / np.sqrt(slack_weight)
-        row = np.empty(nvm)
+        tol_dep = TOL_DEP  # lowered below the smallest unit slack entry: rows [G_i, -eps] and
+        row = np.empty(nvm)  # [-G_i, -eps] differ by ~eps and must not look dependent
         for i in range(m):
             for c in range(n):
                 row[c] = G[i, c]
             row[n] = -isw
             nrm = _unit_row(row, A[i])
+            tol_dep = max(min(tol_dep, 1e-3 * isw / nrm), 1e-14)
             bb[i] = b[i] / nrm
             zero_g = True
             for c in range(n):
@@ -324,8 +328,8 @@ def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
         A[nr, n] = -1.0
         bb[nr] = 0.0
         use[nr] = True
-        code, _ = _dual_active_set(x0, A, bb, use, nr + 1, nvm, scale, maxit, x, Q, R, act, vec[2],
-                                   vec[3], vec[4], vec[5])
+        code, _ = _dual_active_set(x0, A, bb, use, nr + 1, nvm, scale, tol_dep, maxit, x, Q, R, act,
+                                   vec[2], vec[3], vec[4], vec[5])
         status = STATUS_RELAXED if code == 0 else STATUS_MAX_ITER
         slack = max(x[n], 0.0) * isw
     for j in range(n):

@@ -1,11 +1,15 @@
 """Relative kinematics of a point q of the vehicle and one packed obstacle.
 
-Spheres: p_rel = c - q, v_rel = c' - q'. Finite cylinders are treated as the capsule around
-their axis segment (which contains the cylinder): the relevant obstacle point is the axis point
-nearest to q. Beside the cylinder this is the seed's projection C3BF (eqs. 24-25): p_rel, v_rel
+Spheres: p_rel = c - q, v_rel = c' - q'. A finite cylinder is treated as the capsule around its
+axis segment, lengthened at each end by ``end_extension_m`` (the vehicle radius plus margin, so
+the capsule contains the inflated cylinder): the relevant obstacle point is the segment point
+nearest to q. Beside the segment this is the seed's projection C3BF (eqs. 24-25): p_rel, v_rel
 and a_rel are projected with P = I - n n^T, so motion along the axis is free. Beyond an end it is
-the sphere C3BF about the end centre, which stays safe when the cylinder is approached along
-its axis. Obstacles move at constant velocity, so c'' = 0.
+the sphere C3BF about the segment's end, which stays safe when the cylinder is approached along
+its axis. The switch between the two is where h jumps down (the sphere barrier counts axial
+motion as passing by); the lengthening puts that switch a full inflation above the real end
+face, so a vehicle sliding off the end has room to correct before it reaches the side.
+Obstacles move at constant velocity, so c'' = 0.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from quadcbf.safety.obstacles import (
 
 
 @njit(cache=True)
-def relative_state(q, q_dot, obstacle, t):
+def relative_state(q, q_dot, obstacle, t, end_extension_m):
     """(p_rel, v_rel, P, radius) where P is the projection to apply to accelerations (3x3)."""
     c = obstacle[COL_CENTER:COL_CENTER + 3] + t * obstacle[COL_VELOCITY:COL_VELOCITY + 3]
     c_dot = obstacle[COL_VELOCITY:COL_VELOCITY + 3].copy()
@@ -35,7 +39,7 @@ def relative_state(q, q_dot, obstacle, t):
     P = np.eye(3)
     if obstacle[COL_SHAPE] == CYLINDER:
         n = obstacle[COL_AXIS:COL_AXIS + 3]
-        half = obstacle[COL_HALF_HEIGHT]
+        half = obstacle[COL_HALF_HEIGHT] + end_extension_m
         axial = -dot3(n, p_rel)  # coordinate of q along the axis, from the centre
         if abs(axial) <= half:
             for i in range(3):

@@ -32,6 +32,7 @@ KIND_NONE, KIND_C3BF, KIND_C3BF_ROTOR, KIND_DISTANCE = 0, 1, 2, 3
 # 4.9 m to the goal, 0.5 reached it). 0.5 m/s is a braking envelope of s >= 1.6 |v| at r = 0.8 m.
 SMOOTHING_EPS_M_S = 0.5
 ESCAPE_SPEED_M_S = 0.5  # separation rate demanded when already inside a safe radius
+ESCAPE_GAIN_1_S = 5.0  # how fast that rate is demanded (about the velocity loop's k_v/m)
 
 
 @njit(cache=True)
@@ -40,7 +41,7 @@ def barrier_gradient(p_rel, v_rel, P, r, use_cone, kappa, obstacle):
     inside = norm3(p_rel) <= r
     if inside:
         direction = unit_or_fallback(p_rel, fallback_direction(obstacle))
-        h, g, c0 = escape_condition(p_rel, v_rel, direction, kappa, ESCAPE_SPEED_M_S)
+        h, g, c0 = escape_condition(p_rel, v_rel, direction, max(kappa, ESCAPE_GAIN_1_S), ESCAPE_SPEED_M_S)
     elif use_cone:
         h, g, c0 = cone_condition(p_rel, v_rel, r, kappa, SMOOTHING_EPS_M_S)
     else:
@@ -67,7 +68,7 @@ def velocity_rows(x, t, a_d, obstacles, kind, kappa, safe_extra_m, kv_over_m):
     p, v = x[0:3], x[3:6]
     alpha = kv_over_m * v - a_d  # a_rel = alpha - (k_v/m) u
     for i in range(m):
-        p_rel, v_rel, P, r_ob = relative_state(p, v, obstacles[i], t)
+        p_rel, v_rel, P, r_ob = relative_state(p, v, obstacles[i], t, safe_extra_m)
         gP, c0, h[i], inside[i] = barrier_gradient(p_rel, v_rel, P, r_ob + safe_extra_m,
                                                    kind != KIND_DISTANCE, kappa, obstacles[i])
         G[i], b[i] = normalised(kv_over_m * gP, dot3(gP, alpha) + c0)
@@ -107,7 +108,7 @@ def rotor_rows(x, t, obstacles, kappa, safe_extra_m, offset_l, veh):
     inside = np.zeros(m, dtype=np.bool_)
     q, q_dot, a0, Gq = offset_point_dynamics(x, offset_l, veh)
     for i in range(m):  # a_rel = -a0 - G_q f
-        p_rel, v_rel, P, r_ob = relative_state(q, q_dot, obstacles[i], t)
+        p_rel, v_rel, P, r_ob = relative_state(q, q_dot, obstacles[i], t, safe_extra_m)
         gP, c0, h[i], inside[i] = barrier_gradient(p_rel, v_rel, P, r_ob + safe_extra_m, True, kappa, obstacles[i])
         row = np.empty(4)
         for j in range(4):

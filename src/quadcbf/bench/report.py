@@ -1,0 +1,166 @@
+"""The results dict as Markdown tables (what `quadcbf bench` prints and docs/benchmarks.md shows)."""
+
+from __future__ import annotations
+
+from quadcbf.bench.targets import FILTER_VARIANTS
+
+FILTER_LABELS = {
+    "compiled": "ours, compiled call (in an njit loop; what the closed loop pays)",
+    "rows_only": "  of which: rows alone (compiled)",
+    "python_active_set": "ours, Python object, active-set",
+    "python_osqp": "ours, Python object, OSQP warm-started",
+    "cvxpy_osqp": "cvxpy, problem built per call, OSQP (seed style)",
+    "cvxpy_default": "cvxpy, problem built per call, default solver",
+    "daqp": "daqp.solve on the same rows",
+    "quadprog": "quadprog.solve_qp on the same rows",
+}
+
+
+def _num(x: float | None) -> str:
+    if x is None:
+        return "-"
+    ax = abs(x)
+    if ax >= 1000:
+        return f"{x:,.0f}"
+    if ax >= 100:
+        return f"{x:.0f}"
+    if ax >= 10:
+        return f"{x:.1f}"
+    if ax >= 1:
+        return f"{x:.2f}"
+    return f"{x:.3g}"
+
+
+def _stat(stats: dict | None) -> str:
+    """'median [min-max]' or '-' when not measured."""
+    if stats is None:
+        return "-"
+    return f"{_num(stats['median'])} [{_num(stats['min'])}-{_num(stats['max'])}]"
+
+
+def _ratio(x: float | None) -> str:
+    return "-" if x is None else f"{_num(x)}x"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return [*lines, ""]
+
+
+def _machine(results: dict) -> list[str]:
+    m = results["machine"]
+    v = m["versions"]
+    load = m.get("load_average_start")
+    mode = "quick (smoke test, not for comparison)" if results["quick"] else "full"
+    return [f"Run: {mode}, {m['date']}, {results.get('total_s', 0.0):.0f} s in all.",
+            f"Machine: {m['cpu']}, {m['cores']} cores, {m['platform']}; load average at start "
+            f"{'-' if load is None else ', '.join(f'{x:.2f}' for x in load)}.",
+            f"Python {m['python']}, numpy {v['numpy']}, numba {v['numba']}, scipy {v['scipy']}, osqp {v['osqp']}, "
+            f"cvxpy {v['cvxpy'] or '-'}, rotorpy {v['rotorpy'] or '-'}, daqp {v['daqp'] or '-'}, "
+            f"quadprog {v['quadprog'] or '-'}.",
+            "Figures: median [min-max] over repeats.", ""]
+
+
+def _closed_loop(results: dict) -> list[str]:
+    cl, ratios = results["closed_loop"], results["ratios"]["closed_loop"]
+    first = cl["first_call"]
+    rows = []
+    for name, label in (("none", "ours, no filter"), ("c3bf", "ours, C3BF, 3 obstacles")):
+        e = cl["ours"][name]
+        rows.append([label, f"{e['flight_s']:g} s", _stat(e["real_time_factor"]), _stat(e["loop_real_time_factor"]),
+                     _ratio(ratios.get(f"{name}_vs_rotorpy"))])
+    rp = cl.get("rotorpy")
+    rows.append([f"RotorPy {rp['vehicle']}, SE3Control, no filter" if rp else "RotorPy (skipped)",
+                 f"{rp['flight_s']:g} s" if rp else "-", _stat(rp["real_time_factor"]) if rp else "-", "-", "1x"
+                 if rp else "-"])
+    lines = [f"### Closed loop: simulated s per wall s, {cl['vehicle']}, {cl['rate_hz']:g} Hz physics and control", ""]
+    lines += _table(["simulator", "flight", "end to end (simulate)", "compiled loop only", "vs RotorPy"], rows)
+    e = cl["ours"]["c3bf"]
+    overhead = first["first_call_s"] - e["wall_s"]["median"]
+    lines.append(f"First simulate() in the process: {first['first_call_s']:.2f} s for a {first['flight_s']:g} s C3BF "
+                 f"flight, about {overhead:.2f} s more than a later one ({first['numba']['note']}); kept out of "
+                 "the medians.")
+    if "in_loop_filter_us" in e:
+        fl = e["flight"]
+        lines.append(f"C3BF flight: collision {fl['collision']}, min clearance {fl['min_clearance_m']:.3f} m, "
+                     f"filter changed the command on {100 * fl['filter_active_fraction']:.0f}% of ticks, "
+                     f"in-loop filter time p50 {e['in_loop_filter_us']['p50']:.2f} us, "
+                     f"p99 {e['in_loop_filter_us']['p99']:.2f} us.")
+    return [*lines, ""]
+
+
+def _filter(results: dict) -> list[str]:
+    f = results["filter"]
+    counts = list(f["cases"])
+    ratios = results["ratios"]["filter"]
+    rows = []
+    for key in ("compiled", "rows_only", *FILTER_VARIANTS):
+        label = FILTER_LABELS[key]
+        default = f.get("cvxpy_default_solver")
+        if key == "cvxpy_default" and default:
+            label += " (OSQP here: same as the seed-style row)" if default == "OSQP" else f" ({default})"
+        row = [label] + [_stat(f["cases"][n].get(key)) for n in counts]
+        row.append("-" if key in ("compiled", "rows_only") else
+                   ", ".join(_ratio(ratios[n].get(key)) for n in counts))
+        rows.append(row)
+    active = ", ".join(f"{n}: {f['cases'][n]['active_rows'][0]}-{f['cases'][n]['active_rows'][1]}" for n in counts)
+    lines = ["### Safety filter: one call, rows built and solved (us)", ""]
+    lines += _table(["solver", *[f"{n} obstacle{'s' if n != '1' else ''}" for n in counts],
+                     f"slower than compiled ({', '.join(counts)})"], rows)
+    lines.append(f"Active rows at the optimum (min-max over the states): {active}. The peers get the rows "
+                 "ready-made (their cost excluded) and are checked against our answer.")
+    diffs = []
+    for key in FILTER_VARIANTS:
+        values = [c[key]["max_abs_diff_vs_compiled"] for c in f["cases"].values() if c.get(key)]
+        if values:
+            diffs.append(f"{key} {max(values):.1g}")
+    if diffs:
+        lines.append(f"Largest |u - u_compiled| (m/s) over all states: {', '.join(diffs)}.")
+    if f.get("compile_or_load_s") is not None:
+        lines.append(f"Compiling or loading the njit timing loops: {f['compile_or_load_s']:.2f} s "
+                     "(not in the medians).")
+    return [*lines, ""]
+
+
+def _minsnap(results: dict) -> list[str]:
+    ms = results["minsnap"]["cases"]
+    ratios = results["ratios"]["minsnap"]
+    counts = list(ms)
+    rows = [["ours (banded linear solve)", *[_stat(ms[n]["ours"]) for n in counts]],
+            ["RotorPy MinSnap (cvxopt QPs)", *[_stat(ms[n]["rotorpy"]) for n in counts]],
+            ["ours vs RotorPy", *[_ratio(ratios[n]["vs_rotorpy"]) for n in counts]]]
+    lines = ["### Minimum-snap generation (ms)", ""]
+    return lines + _table(["generator", *[f"{n} waypoints" for n in counts]], rows)
+
+
+def _paper(results: dict) -> list[str]:
+    p = results["paper"]
+    value = _stat(p["wall_s"]) if p["measured"] else f"not measured: {p['reason']}"
+    return ["### `quadcbf paper` (s)", "", *_table(["command", "wall time"], [["quadcbf paper", value]])]
+
+
+def _targets(results: dict) -> list[str]:
+    rows = []
+    for t in results["targets"]:
+        status = "not measured" if t["met"] is None else ("met" if t["met"] else "MISSED")
+        value = t["note"] if t["value"] is None else f"{_num(t['value'])} {t['unit']}"
+        rows.append([t["name"], f"{t['op']} {_num(t['threshold'])} {t['unit']}", value, status])
+    return ["### Targets", "", *_table(["target", "goal", "measured (median)", "status"], rows)]
+
+
+def _skipped(results: dict) -> list[str]:
+    if not results["skipped"]:
+        return ["Skipped: nothing."]
+    by_reason: dict[str, list[str]] = {}
+    for s in results["skipped"]:
+        by_reason.setdefault(s["reason"], []).append(s["what"])
+    return ["Skipped:", *[f"- {', '.join(whats)}: {reason}" for reason, whats in by_reason.items()]]
+
+
+def format_table(results: dict) -> str:
+    """The results as Markdown: machine, one table per benchmark, targets, and what was skipped."""
+    lines = ["## quadcbf benchmarks", ""]
+    for part in (_machine, _closed_loop, _filter, _minsnap, _paper, _targets, _skipped):
+        lines += part(results)
+    return "\n".join(lines).rstrip() + "\n"

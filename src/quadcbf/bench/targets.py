@@ -1,0 +1,69 @@
+"""Ratios of ours against each peer, and the issue's targets judged met or missed."""
+
+from __future__ import annotations
+
+FILTER_VARIANTS = ("python_active_set", "python_osqp", "cvxpy_osqp", "cvxpy_default", "daqp", "quadprog")
+SEED_STYLE = "cvxpy_osqp"  # the seed built a cvxpy problem every call and solved it with OSQP
+
+
+def _median(entry: dict | None, key: str = "median") -> float | None:
+    if entry is None:
+        return None
+    return float(entry[key])
+
+
+def _ratio(num: float | None, den: float | None) -> float | None:
+    if num is None or den is None or den <= 0:
+        return None
+    return num / den
+
+
+def compute_ratios(results: dict) -> dict:
+    """Ours against each peer, from medians: how many times faster ours is (None where not measured)."""
+    cl = results["closed_loop"]
+    rotorpy = cl.get("rotorpy")
+    rp_rtf = _median(rotorpy["real_time_factor"]) if rotorpy else None
+    closed = {f"{name}_vs_rotorpy": _ratio(_median(cl["ours"][name]["real_time_factor"]), rp_rtf)
+              for name in cl["ours"]}
+    filt = {}
+    for n, case in results["filter"]["cases"].items():
+        ours_us = _median(case["compiled"])
+        filt[n] = {v: _ratio(_median(case.get(v)), ours_us) for v in FILTER_VARIANTS}
+    minsnap = {n: {"vs_rotorpy": _ratio(_median(c["rotorpy"]), _median(c["ours"]))}
+               for n, c in results["minsnap"]["cases"].items()}
+    return {"note": "how many times faster ours is: peer time / our time "
+                    "(closed loop: our real-time factor / the peer's)",
+            "closed_loop": closed, "filter": filt, "minsnap": minsnap}
+
+
+def _target(key: str, name: str, value: float | None, op: str, threshold: float, unit: str,
+            missing: str) -> dict:
+    met = None if value is None else (value >= threshold if op == ">=" else value <= threshold)
+    return {"key": key, "name": name, "value": value, "op": op, "threshold": threshold, "unit": unit,
+            "met": met, "note": missing if value is None else None}
+
+
+def evaluate_targets(results: dict) -> list[dict]:
+    """The issue's targets, each with the measured value (a median, or a ratio of medians) and met."""
+    cl, ratios = results["closed_loop"], results["ratios"]
+    filt3 = results["filter"]["cases"].get("3", {})
+    ms10 = results["minsnap"]["cases"].get("10", {})
+    paper = results["paper"]
+    no_rotorpy = "RotorPy not measured (see skipped)"
+    return [
+        _target("closed_loop_c3bf_rtf", "closed loop, C3BF, 3 obstacles",
+                _median(cl["ours"]["c3bf"]["real_time_factor"]), ">=", 300.0, "x real time", ""),
+        _target("closed_loop_c3bf_vs_rotorpy", "closed loop, C3BF vs RotorPy (no filter)",
+                ratios["closed_loop"].get("c3bf_vs_rotorpy"), ">=", 100.0, "x RotorPy", no_rotorpy),
+        _target("filter_3_us", "filter call, 3 obstacles (compiled)", _median(filt3.get("compiled")), "<=",
+                10.0, "us", "not measured"),
+        _target("filter_3_vs_cvxpy", "filter call, 3 obstacles vs cvxpy seed style",
+                ratios["filter"].get("3", {}).get(SEED_STYLE), ">=", 100.0, "x cvxpy",
+                "cvxpy not measured (see skipped)"),
+        _target("minsnap_10_ms", "min snap, 10 waypoints", _median(ms10.get("ours")), "<=", 1.0, "ms",
+                "not measured"),
+        _target("minsnap_10_vs_rotorpy", "min snap, 10 waypoints vs RotorPy",
+                ratios["minsnap"].get("10", {}).get("vs_rotorpy"), ">=", 10.0, "x RotorPy", no_rotorpy),
+        _target("paper_s", "quadcbf paper (wall)", _median(paper["wall_s"]) if paper["measured"] else None,
+                "<=", 60.0, "s", paper["reason"] or "not measured"),
+    ]
