@@ -6,12 +6,13 @@ waypoints), and 1-3 obstacles of radius 0.3-0.6 m (spheres, vertical cylinders o
 cylinders across the path) centred on the path at 30-70 % of its length, offset sideways by at most half a
 radius, so the unfiltered flight must collide (checked for every field). Flights last trajectory + 3 s.
 
-Measured with seed 2024 (50 fields, c3bf cone smoothing 0.5 m/s), ~4.5 s for the 200 flights:
+Measured with seed 2024 (50 fields, c3bf cone smoothing 0.5 m/s, rotor-level l = 0.05 m), ~4.5 s for the
+200 flights:
     none       collision rate 100 %, mean min clearance -0.58 m
     c3bf       collision rate 0 %, min clearance 0.105 m, mean 0.155 m, goal reached (< 0.3 m) 100 %
-    distance   collision rate 0 %, min clearance 0.26 m, goal reached 94 % (wide detours, slow to settle)
-    c3bf-rotor collision rate 0 %, min clearance 0.11 m, goal reached 92 %: in 3 fields the Iris tilts past
-               90 deg (up to 128 deg) and ends 2-6 m from the goal (a finding, printed, not asserted)
+    distance   collision rate 0 %, min clearance 0.27 m, goal reached 94 % (wide detours, slow to settle)
+    c3bf-rotor collision rate 0 %, min clearance 0.11 m, goal reached 98 %: in 1 field the Iris tilts to
+               91 deg (with l = 0.1 m: 4 fields, up to 147 deg) (a finding, printed, not asserted)
 """
 
 from __future__ import annotations

@@ -15,7 +15,10 @@ class SafetyConfig:
     kappa: class-K gain of the CBF condition h' + kappa h >= 0 (1/s).
     margin_m: added to obstacle radius plus vehicle radius to form the safe radius.
     v_max_m_s: per-axis bound on the commanded velocity (velocity-level filters).
-    offset_l_m: offset of the constrained point q = p + l R e3 (rotor-level filter).
+    offset_l_m: offset of the constrained point q = p + l R e3 (rotor-level filter). The moments move q
+        through l, so l sets how much the minimum-change thrust correction rotates the body. On a seeded
+        campaign of 50 obstacle fields (tests/test_campaign.py) the Iris tipped past 90 deg in 1 field at
+        l = 0.05 m, 4 at 0.1 m, 10 at 0.2 m and 15 at 0.3 m, all without collision; 0.05 m is the default.
     solver: "active-set" (our exact dense solver, the default) or "osqp".
     """
 
@@ -23,7 +26,7 @@ class SafetyConfig:
     kappa: float = 1.0
     margin_m: float = 0.1
     v_max_m_s: float = 10.0
-    offset_l_m: float = 0.1
+    offset_l_m: float = 0.05
     solver: str = "active-set"
 
     def __post_init__(self) -> None:
