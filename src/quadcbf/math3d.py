@@ -11,19 +11,6 @@ from numba import njit
 
 
 @njit(cache=True)
-def hat(w: np.ndarray) -> np.ndarray:
-    """Skew-symmetric matrix with hat(w) @ x == cross(w, x)."""
-    out = np.zeros((3, 3))
-    out[0, 1] = -w[2]
-    out[0, 2] = w[1]
-    out[1, 0] = w[2]
-    out[1, 2] = -w[0]
-    out[2, 0] = -w[1]
-    out[2, 1] = w[0]
-    return out
-
-
-@njit(cache=True)
 def vee(S: np.ndarray) -> np.ndarray:
     """Inverse of hat for a skew-symmetric matrix."""
     out = np.empty(3)
@@ -77,16 +64,6 @@ def mm3(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     for i in range(3):
         for j in range(3):
             out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-    return out
-
-
-@njit(cache=True)
-def mtm3(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """A.T @ B for 3x3 matrices."""
-    out = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]
     return out
 
 

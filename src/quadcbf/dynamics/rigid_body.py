@@ -16,31 +16,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf.math3d import mtv3, mv3, orthonormalize
+from quadcbf.math3d import orthonormalize
 from quadcbf.vehicle import GRAVITY_M_S2
 
 
 @njit(cache=True)
 def clip_rotor_speeds(rotor_cmd, veh):
     return np.minimum(np.maximum(rotor_cmd, veh.rotor_speed_min_rad_s), veh.rotor_speed_max_rad_s)
-
-
-@njit(cache=True)
-def body_wrench(rotor_speeds, veh):
-    """Collective thrust (N) and body moments (N m) produced by the rotor speeds."""
-    A = veh.allocation
-    wrench = np.zeros(4)
-    for j in range(4):
-        fj = veh.thrust_coefficient * rotor_speeds[j] * rotor_speeds[j]
-        for i in range(4):
-            wrench[i] += A[i, j] * fj
-    return wrench[0], wrench[1:4].copy()
-
-
-@njit(cache=True)
-def drag_force_world(R, v_world, veh):
-    """Linear body drag, F_body = -D R^T v, expressed in the world frame."""
-    return mv3(R, -veh.drag_body * mtv3(R, v_world))
 
 
 @njit(cache=True)

@@ -9,10 +9,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 # Columns of FlightLog.command.
 CMD_ROTOR_SPEEDS, CMD_THRUSTS, CMD_COLLECTIVE, CMD_MOMENTS, CMD_V_NOM, CMD_V_CMD, CMD_SLACK = 0, 4, 8, 9, 12, 15, 18
 CMD_WIDTH = 19
+
+
+@njit(cache=True)
+def write_command(row, rotor_cmd, thrusts, f, M, v_nom, v_cmd, slack):
+    """Fill one FlightLog.command row (used by both flight loops)."""
+    row[CMD_ROTOR_SPEEDS:CMD_ROTOR_SPEEDS + 4] = rotor_cmd
+    row[CMD_THRUSTS:CMD_THRUSTS + 4] = thrusts
+    row[CMD_COLLECTIVE] = f
+    row[CMD_MOMENTS:CMD_MOMENTS + 3] = M
+    row[CMD_V_NOM:CMD_V_NOM + 3] = v_nom
+    row[CMD_V_CMD:CMD_V_CMD + 3] = v_cmd
+    row[CMD_SLACK] = slack
 
 
 @dataclass(eq=False)

@@ -16,15 +16,7 @@ from quadcbf.dynamics.rigid_body import rk4_step
 from quadcbf.safety.kernel import rotor_filter, velocity_filter
 from quadcbf.safety.rows import KIND_C3BF_ROTOR, KIND_NONE
 from quadcbf.simulation.clock import cycles
-from quadcbf.simulation.log import (
-    CMD_COLLECTIVE,
-    CMD_MOMENTS,
-    CMD_ROTOR_SPEEDS,
-    CMD_SLACK,
-    CMD_THRUSTS,
-    CMD_V_CMD,
-    CMD_V_NOM,
-)
+from quadcbf.simulation.log import write_command
 
 
 @njit(cache=True)
@@ -56,14 +48,7 @@ def fly(x0, ref_table, dt_control, substeps, veh, gains, obstacles, fp,
             wrench = np.ascontiguousarray(veh.allocation) @ thrusts
             f = wrench[0]
             M = wrench[1:4].copy()
-        row = command_log[k]
-        row[CMD_ROTOR_SPEEDS:CMD_ROTOR_SPEEDS + 4] = rotor_cmd
-        row[CMD_THRUSTS:CMD_THRUSTS + 4] = thrusts
-        row[CMD_COLLECTIVE] = f
-        row[CMD_MOMENTS:CMD_MOMENTS + 3] = M
-        row[CMD_V_NOM:CMD_V_NOM + 3] = v_nom
-        row[CMD_V_CMD:CMD_V_CMD + 3] = v_cmd
-        row[CMD_SLACK] = slack
+        write_command(command_log[k], rotor_cmd, thrusts, f, M, v_nom, v_cmd, slack)
         for _ in range(substeps):
             x = rk4_step(x, rotor_cmd, dt_phys, veh)
     return x

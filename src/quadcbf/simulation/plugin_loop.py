@@ -15,15 +15,7 @@ from quadcbf.control.allocation import thrusts_to_rotor_speeds
 from quadcbf.control.geometric import REF_ACC, control_step, nominal_velocity
 from quadcbf.dynamics.backend import PhysicsBackend
 from quadcbf.safety.filters import SafetyFilter
-from quadcbf.simulation.log import (
-    CMD_COLLECTIVE,
-    CMD_MOMENTS,
-    CMD_ROTOR_SPEEDS,
-    CMD_SLACK,
-    CMD_THRUSTS,
-    CMD_V_CMD,
-    CMD_V_NOM,
-)
+from quadcbf.simulation.log import write_command
 from quadcbf.vehicle import VehicleArrays
 
 
@@ -56,14 +48,8 @@ def fly_plugins(x0: np.ndarray, ref_table: np.ndarray, dt_control: float, subste
         if outcome is not None:
             barrier_log[k], active_log[k], flags_log[k], slack = (outcome.barrier, outcome.active,
                                                                   outcome.flags, outcome.slack)
-        row = command_log[k]
-        row[CMD_ROTOR_SPEEDS:CMD_ROTOR_SPEEDS + 4] = rotor_cmd
-        row[CMD_THRUSTS:CMD_THRUSTS + 4] = thrusts
-        row[CMD_COLLECTIVE] = f
-        row[CMD_MOMENTS:CMD_MOMENTS + 3] = M
-        row[CMD_V_NOM:CMD_V_NOM + 3] = v_nom
-        row[CMD_V_CMD:CMD_V_CMD + 3] = v_cmd
-        row[CMD_SLACK] = slack
+        write_command(command_log[k], rotor_cmd, thrusts, f, np.asarray(M), v_nom, np.asarray(v_cmd, dtype=float),
+                      slack)
         for _ in range(substeps):
             x = backend.step(rotor_cmd, dt_phys)
     return time_us
