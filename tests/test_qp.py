@@ -80,6 +80,19 @@ problems = st.builds(
 def quadprog_projection(x_nom, C, d, lo, hi):
     """min |y - x_nom|^2 s.t. C y <= d, lo <= y <= hi, with quadprog's C^T y >= b convention."""
     nv = len(x_nom)
+    # quadprog can cycle forever on exactly duplicated rows: keep the tightest of each parallel group
+    # (and drop zero rows, which callers only pass with d >= 0).
+    nrm = np.linalg.norm(C, axis=1)
+    keep = nrm > 0
+    C, d = C[keep] / nrm[keep, None], np.asarray(d, float)[keep] / nrm[keep]
+    dup = np.zeros(len(d), dtype=bool)
+    for i in range(len(d)):
+        for j in range(i):
+            if not dup[j] and C[i] @ C[j] > 1 - 1e-12:
+                dup[i if d[i] >= d[j] else j] = True
+                if dup[i]:
+                    break
+    C, d = C[~dup], d[~dup]
     I = np.eye(nv)
     fin_lo, fin_hi = np.isfinite(lo), np.isfinite(hi)
     Ct = np.vstack([-C, I[fin_lo], -I[fin_hi]]).T

@@ -116,7 +116,7 @@ class OsqpSolver:
     If OSQP does not report "solved" (primal infeasible, or not converged), the slack-relaxed problem
     is solved by OSQP in (x, s) and status 1 returned, as for active-set. Its objective is divided by w,
     min |x - x_nom|^2 / w + s^2 (same minimiser), the best-behaved form measured. Caveat, measured on
-    random infeasible problems with w = 1e6: ADMM reaches max_iter in ~11-15% of them (the relaxed
+    random infeasible problems with w = 1e6: ADMM reaches max_iter in ~10-25% of them (the relaxed
     feasible set is a wedge of angle ~1/sqrt(w) in the metric of the projection; no setting of rho,
     sigma, alpha, scaling or tolerances helped), and then x can be off by O(1). The reported slack is
     recomputed as max(0, max(G x - b)), so it is always the true violation of the returned command.
@@ -161,8 +161,9 @@ class OsqpSolver:
         w = self.slack_weight
         if self._relaxed is None or self._relaxed.mc != m or self._relaxed.nv != n + 1:
             self._relaxed = _OsqpWorkspace(m, np.append(np.full(n, 1.0 / w), 1.0), self._settings)
-        y, solved, _ = self._relaxed.solve(np.hstack([G, -np.ones((m, 1))]), b, np.append(-x_nom / w, 0.0),
-                                   np.append(lo, 0.0), np.append(hi, np.inf))
+        C = np.hstack([G, -np.ones((m, 1))])
+        y, solved, _ = self._relaxed.solve(C, b, np.append(-x_nom / w, 0.0), np.append(lo, 0.0),
+                                           np.append(hi, np.inf))
         self.converged = self.converged and solved
         x = np.clip(np.nan_to_num(y[:n], nan=0.0, posinf=0.0, neginf=0.0), lo, hi)
         slack = max(0.0, float(np.max(G @ x - b))) if m else 0.0
