@@ -52,11 +52,18 @@ def paper_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
     result = CliRunner().invoke(main, ["paper", "--out", str(out)])
     assert result.exit_code == 0, result.output
-    return out, result.output
+    return out, result.output, result.stderr
+
+
+def test_paper_progress_bar_counts_every_flight(paper_dir):
+    _, _, stderr = paper_dir
+    total = 2 * len(PAPER_SCENARIOS)
+    counts = [f"{n}/{total}" for n in range(total + 1)]
+    assert all(c in stderr for c in counts), stderr[-500:]
 
 
 def test_paper_writes_every_plot_table_and_the_report(paper_dir):
-    out, output = paper_dir
+    out, output, _ = paper_dir
     section7 = [s for s in PAPER_SCENARIOS if s.startswith("sec7")]
     plots = [out / s / f / p for s in section7 for f in ("none", "c3bf") for p in PLOTS]
     assert len(plots) == 48 and all(p.stat().st_size > 5000 for p in plots)
@@ -69,7 +76,7 @@ def test_paper_writes_every_plot_table_and_the_report(paper_dir):
 
 
 def test_paper_baseline_collides_and_c3bf_keeps_the_safe_radius(paper_dir):
-    out, _ = paper_dir
+    out, _, _ = paper_dir
     results = json.loads((out / "results.json").read_text())
     assert len(results) == 2 * len(PAPER_SCENARIOS)
     by = {(m["scenario"], m["filter"]): m for m in results}

@@ -116,9 +116,13 @@ def paper(out_dir: Path, filters: str, no_video: bool) -> None:
         sys.exit(2)
     start = time.perf_counter()
     with tqdm(total=len(PAPER_SCENARIOS) * len(names), unit="flight", file=sys.stderr) as bar:
+        started = [0]
+
         def progress(label: str) -> None:
+            """Called as each flight starts: the previous one has finished."""
+            bar.update(1 if started[0] else 0)
+            started[0] += 1
             bar.set_description(label)
-            bar.update(0 if bar.n == 0 and not bar.last_print_n else 1)
 
         results = run_paper(out_dir, names, video=not no_video, progress=progress)
         bar.update(bar.total - bar.n)
