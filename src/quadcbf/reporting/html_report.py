@@ -143,8 +143,9 @@ def scenario_section(name: str, anchor: str, flights: Sequence[dict], metrics: d
     if any(f.get("animation") for f in flights):
         for f in flights:
             alt = f"{name}, {filter_label(str(f['filter']))}: animation"
+            hint = f"not animated here; <code>quadcbf animate {escape(name)} --filter {escape(str(f['filter']))}</code>"
             body = animation_html(f.get("animation"), out_dir, alt, embed_limit_bytes) or \
-                '<p class="empty">no animation</p>'
+                f'<p class="empty">{hint}</p>'
             cells.append(f"<figure><figcaption>Animation (top-down)</figcaption>{body}</figure>")
     grid = "\n".join(cells)
     return (f'<section id="{anchor}">\n<h2>Scenario: {escape(name)}</h2>\n'
