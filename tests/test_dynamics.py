@@ -50,9 +50,9 @@ def test_rk4_is_fourth_order(motor_time_constant_s):
     """Iris with an asymmetric rotor command: it accelerates, tilts and spins (|Omega| ~ 6 rad/s).
 
     Errors against a reference 16x finer than the finest step. Measured orders (h = 10, 5, 2.5 ms):
-    no lag: position 4.004, 4.002; rotation 3.997, 3.999. Lag 0.03 s: position 4.13, 4.07;
-    rotation 4.17, 4.08; rotor speeds 4.20, 4.12 (the lag mode, h/tau = 1/3 at the coarsest
-    step, is still slightly pre-asymptotic). +-0.3 around 4 separates RK4 cleanly from 3 or 5.
+    no lag: position 4.004, 4.002; rotation 3.997, 3.999. Lag 0.03 s: position 3.997, 3.999;
+    rotation 3.998, 4.000 (the rotor speeds themselves are exact). +-0.3 around 4 separates RK4
+    cleanly from 3 or 5.
     """
     veh = iris().with_motor_lag(motor_time_constant_s).arrays()
     assert veh.drag_body[0] > 0.0  # body drag on
@@ -66,9 +66,8 @@ def test_rk4_is_fourth_order(motor_time_constant_s):
     assert np.linalg.norm(ref[POS] - x0[POS]) > 0.3
     assert np.degrees(np.arccos((np.trace(rotation(x0).T @ rotation(ref)) - 1) / 2)) > 60.0
     parts = {"position": POS, "rotation": ROT}
-    if motor_time_constant_s > 0.0:
-        parts["rotor_speeds"] = ROTORS
-        assert np.ptp(ref[ROTORS] - x0[ROTORS]) > 50.0  # the lag state really moved
+    if motor_time_constant_s > 0.0:  # rotor speeds are exact (see the next test); the body sees them move
+        assert np.ptp(ref[ROTORS] - x0[ROTORS]) > 50.0
     for name, sl in parts.items():
         errors = np.array([np.linalg.norm(finals[n][sl] - ref[sl]) for n in steps])
         orders = np.log2(errors[:-1] / errors[1:])
@@ -76,6 +75,25 @@ def test_rk4_is_fourth_order(motor_time_constant_s):
     # Richardson without the reference: ratio of successive differences of the whole state.
     diffs = [np.linalg.norm(finals[a] - finals[b]) for a, b in ((50, 100), (100, 200))]
     assert abs(np.log2(diffs[0] / diffs[1]) - 4.0) < 0.3
+
+
+@pytest.mark.parametrize(("tau_s", "rate_hz"), [(0.03, 500.0), (0.001, 250.0)])
+def test_motor_lag_follows_the_exact_exponential(tau_s, rate_hz):
+    """w(t) = c + (w0 - c) exp(-t/tau) for a held command, also when dt >> tau (dt/tau = 4 here:
+    RK4 on the lag alone would amplify by 5 per step and diverge). The command above the rotor
+    limit on one rotor checks that the lag targets the clipped speed."""
+    vehicle = iris().with_motor_lag(tau_s)
+    veh = vehicle.arrays()
+    w0 = np.array([650.0, 640.0, 660.0, 655.0])
+    cmd = np.array([720.0, 610.0, 2000.0, 640.0])
+    target = np.minimum(cmd, vehicle.rotor_speed_max_rad_s)
+    x0 = initial_state([0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], w0, [0.0, 0.0, 0.0])
+    n = 25
+    xs = integrate(x0, cmd, n / rate_hz, n, veh)
+    t = np.arange(n + 1)[:, None] / rate_hz
+    exact = target + (w0 - target) * np.exp(-t / tau_s)
+    np.testing.assert_allclose(xs[:, ROTORS], exact, rtol=1e-12, atol=1e-9)
+    assert np.all(np.isfinite(xs))
 
 
 # ---------------------------------------------------------------------------------------------------

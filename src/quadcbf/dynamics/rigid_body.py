@@ -7,7 +7,10 @@
     w' = (clip(w_cmd) - w) / tau          (tau > 0; with tau = 0 the rotors follow at once)
 
 Integrated with classical RK4 (4th order), the rotor command held over the step, and R
-projected back onto SO(3) after every step. Written as scalar loops: at this size numpy's
+projected back onto SO(3) after every step. The motor lag is linear with a held target, so the
+rotor speeds are taken from its exact solution at each stage time, w(t) = c + (w0 - c) exp(-t/tau):
+no step-size limit from a fast motor (RK4 on the lag alone diverges once dt > 2.785 tau), and RK4
+stays 4th order for the rest, now a non-autonomous ODE in t. Written as scalar loops: at this size numpy's
 per-call overhead, not arithmetic, is the cost.
 """
 
@@ -26,8 +29,14 @@ def clip_rotor_speeds(rotor_cmd, veh):
 
 
 @njit(cache=True)
+def _lagged_rotor_speeds(w0, target, t, tau):
+    """Exact first-order lag: rotor speeds t seconds after w0 with the target held."""
+    return target + (w0 - target) * np.exp(-t / tau)
+
+
+@njit(cache=True)
 def state_derivative_into(x, rotor_cmd, veh, dx):
-    """Write the time derivative of the 22-element state for a held rotor command (rad/s) into dx."""
+    """Write the time derivative of the 22-element state into dx (rotor entries 0: see rk4_step)."""
     A, J, Ji, D = veh.allocation, veh.inertia_kg_m2, veh.inertia_inv, veh.drag_body
     f = mx = my = mz = 0.0
     for j in range(4):
@@ -59,18 +68,13 @@ def state_derivative_into(x, rotor_cmd, veh, dx):
     g2 = mz - (w0 * Jw1 - w1 * Jw0)
     for i in range(3):
         dx[15 + i] = Ji[i, 0] * g0 + Ji[i, 1] * g1 + Ji[i, 2] * g2
-    tau = veh.motor_time_constant_s
     for i in range(4):
-        if tau > 0.0:
-            target = min(max(rotor_cmd[i], veh.rotor_speed_min_rad_s), veh.rotor_speed_max_rad_s)
-            dx[18 + i] = (target - x[18 + i]) / tau
-        else:
-            dx[18 + i] = 0.0
+        dx[18 + i] = 0.0  # rotor speeds are set by rk4_step from the lag's exact solution
 
 
 @njit(cache=True)
 def state_derivative(x, rotor_cmd, veh):
-    """Time derivative of the 22-element state for a held rotor-speed command (rad/s)."""
+    """Time derivative of the 22-element state at the given rotor speeds (rotor entries 0)."""
     dx = np.empty(22)
     state_derivative_into(x, rotor_cmd, veh, dx)
     return dx
@@ -80,17 +84,23 @@ def state_derivative(x, rotor_cmd, veh):
 def rk4_step(x, rotor_cmd, dt, veh):
     """One RK4 step of length dt (s) with the rotor command held; returns the new state."""
     x0 = x.copy()
-    if veh.motor_time_constant_s <= 0.0:
-        x0[18:22] = clip_rotor_speeds(rotor_cmd, veh)
+    target = clip_rotor_speeds(rotor_cmd, veh)
+    tau = veh.motor_time_constant_s
+    if tau <= 0.0:
+        x0[18:22] = target
     k = np.empty((4, 22))
     xs = np.empty(22)
     state_derivative_into(x0, rotor_cmd, veh, k[0])
     for stage, frac in ((1, 0.5), (2, 0.5), (3, 1.0)):
         for i in range(22):
             xs[i] = x0[i] + frac * dt * k[stage - 1, i]
+        if tau > 0.0:
+            xs[18:22] = _lagged_rotor_speeds(x0[18:22], target, frac * dt, tau)
         state_derivative_into(xs, rotor_cmd, veh, k[stage])
     out = np.empty(22)
     for i in range(22):
         out[i] = x0[i] + (dt / 6.0) * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+    if tau > 0.0:
+        out[18:22] = _lagged_rotor_speeds(x0[18:22], target, dt, tau)
     out[6:15] = orthonormalize(out[6:15].reshape(3, 3)).reshape(9)
     return out
