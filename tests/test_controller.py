@@ -196,6 +196,29 @@ def test_control_slower_than_physics_still_tracks_and_is_deterministic(loop_traj
         assert np.array_equal(getattr(log1, name), getattr(log2, name)), name
 
 
+def test_crazyflie_tracks_with_gains_scaled_from_the_iris():
+    """The Crazyflie (0.03 kg, J 1e-5 kg m^2) on a 1 m/s minimum-snap mission. With the Iris gains
+    scaled by mass and inertia (the loader's default) it tracks like the Iris does (measured RMSE
+    4e-5 m: no body drag, exact model; bound 1 mm); with the Iris gains unscaled the attitude loop is
+    2000x too stiff for 500 Hz and the rotors bang between their limits (measured MAE 1.46 m)."""
+    from quadcbf.vehicle import crazyflie
+
+    vehicle = crazyflie()
+    trajectory = MinimumSnap(np.array([[0.0, 0.0, 1.0], [2.0, 1.0, 1.3], [4.0, 0.0, 1.0]]), speed_m_s=1.0)
+
+    def fly(gains):
+        scenario = Scenario(name="cf", duration_s=trajectory.duration_s + 1.0, vehicle=vehicle,
+                            vehicle_radius_m=0.1, trajectory=trajectory,
+                            initial_position_m=np.array([0.0, 0.0, 1.0]), gains=gains)
+        return flight_metrics(simulate(scenario))
+
+    scaled = fly(ControllerGains.scaled_for(vehicle))
+    assert np.linalg.norm(scaled["rmse_m"]) < 0.001 and scaled["final_position_error_m"] < 0.001
+    unscaled = fly(ControllerGains())
+    assert unscaled["mae_m"] > 0.3
+    assert ControllerGains.scaled_for(iris()) == ControllerGains()
+
+
 # ---------------------------------------------------------------------------------------------------
 # Velocity form == Lee's law
 # ---------------------------------------------------------------------------------------------------

@@ -124,10 +124,12 @@ def iris() -> Vehicle:
 def crazyflie() -> Vehicle:
     """Bitcraze Crazyflie 2.x, X configuration.
 
-    Numbers from RotorPy's published parameter set (Folk et al., "RotorPy", 2023,
-    rotorpy/vehicles/crazyflie_params.py): mass 0.03 kg, Ixx = Iyy = 1.43e-5, Izz = 2.89e-5
-    kg m^2, arm 0.043 m, k_thrust 2.3e-8 N/(rad/s)^2, k_torque 7.8e-11 N m/(rad/s)^2, rotor
-    speed 0-2500 rad/s. Body drag is a small linear term of the same order as RotorPy's.
+    Numbers from RotorPy's parameter set (Folk et al., "RotorPy", 2023,
+    rotorpy/vehicles/crazyflie_params.py, which cites Forster 2015, "System Identification of the
+    Crazyflie 2.0 Nano Quadrocopter"): mass 0.03 kg, Ixx = Iyy = 1.43e-5, Izz = 2.89e-5 kg m^2, arm
+    0.043 m on the diagonals, k_thrust 2.3e-8 N/(rad/s)^2, k_m 7.8e-10 N m/(rad/s)^2, rotor speed
+    0-2500 rad/s. RotorPy sets the body drag to zero, and so do we; its motor time constant,
+    0.072 s, is available through ``with_motor_lag``.
     """
     d = 0.043 / np.sqrt(2.0)
     return Vehicle(
@@ -137,9 +139,8 @@ def crazyflie() -> Vehicle:
         rotor_positions_m=[[d, -d, 0.0], [-d, d, 0.0], [d, d, 0.0], [-d, -d, 0.0]],
         rotor_directions=[-1.0, -1.0, 1.0, 1.0],
         thrust_coefficient=2.3e-8,
-        torque_coefficient=7.8e-11,
+        torque_coefficient=7.8e-10,
         rotor_speed_max_rad_s=2500.0,
-        drag_body=[0.005, 0.005, 0.01],
     )
 
 

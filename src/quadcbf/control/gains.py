@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadcbf.vehicle import Vehicle, iris
+
 
 @dataclass(frozen=True)
 class ControllerGains:
@@ -27,6 +29,22 @@ class ControllerGains:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"controller gain {name} must be a positive finite number, not {value!r}")
+
+    @classmethod
+    def scaled_for(cls, vehicle: Vehicle, **overrides) -> ControllerGains:
+        """The Pegasus Iris gains scaled to another airframe: k_x, k_v by mass and k_R, k_Omega by the
+        roll/pitch inertia, which keeps the Iris's closed-loop natural frequencies and damping (the
+        error dynamics are m e'' = -k_x e - k_v e' and J e_R'' ~ -k_R e_R - k_Omega e_R'). The Iris
+        gets exactly the defaults. ``overrides``: gains or switches set explicitly."""
+        reference = iris()
+        mass_ratio = vehicle.mass_kg / reference.mass_kg
+        inertia_ratio = float(np.mean(np.diag(vehicle.inertia_kg_m2)[:2]) /
+                              np.mean(np.diag(reference.inertia_kg_m2)[:2]))
+        base = cls()
+        scaled = {"k_position": base.k_position * mass_ratio, "k_velocity": base.k_velocity * mass_ratio,
+                  "k_attitude": base.k_attitude * inertia_ratio,
+                  "k_angular_rate": base.k_angular_rate * inertia_ratio}
+        return cls(**{**scaled, **overrides})
 
     def array(self) -> np.ndarray:
         """[k_x, k_v, k_R, k_Omega, flatness_ff, drag_ff] as floats for the compiled kernels."""

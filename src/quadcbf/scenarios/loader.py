@@ -84,7 +84,7 @@ def parse_scenario(data: dict[str, Any], source: Path | None = None) -> Scenario
 
     vehicle, vehicle_radius_m = _vehicle(root.table("vehicle"))
     physics_hz, control_hz = _sim(root.table("sim"))
-    gains = _controller(root.table("controller"))
+    gains = _controller(root.table("controller"), vehicle)
     safety = _safety(root.table("safety"))
     obstacles = tuple(_obstacle(t) for t in root.tables("obstacles"))
     trajectory = _trajectory(root.table("trajectory", required=True), duration_s)
@@ -149,8 +149,9 @@ def _sim(t: Table) -> tuple[float, float]:
     return physics_hz, control_hz
 
 
-def _controller(t: Table) -> ControllerGains:
-    """[controller]: SE(3) gains (> 0) and the feed-forward switches; absent keys keep the defaults."""
+def _controller(t: Table, vehicle: Vehicle) -> ControllerGains:
+    """[controller]: SE(3) gains (> 0) and the feed-forward switches; absent keys keep the defaults,
+    the Pegasus Iris gains scaled to the vehicle (ControllerGains.scaled_for)."""
     t.check_keys(CONTROLLER_KEYS)
     kwargs: dict[str, Any] = {}
     for name in CONTROLLER_KEYS:
@@ -158,7 +159,7 @@ def _controller(t: Table) -> ControllerGains:
             is_switch = name.endswith("feedforward")
             kwargs[name] = t.boolean(name) if is_switch else t.number(name, positive=True)
     with reraise_as(t.source, t.prefix):
-        return ControllerGains(**kwargs)
+        return ControllerGains.scaled_for(vehicle, **kwargs)
 
 
 def _safety(t: Table) -> SafetyConfig:
