@@ -7,6 +7,7 @@ justified next to its assertion.
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -395,3 +396,19 @@ def test_allocation_properties(name, f, mx, my, mz):
         assert -1e-9 <= wrench[3] <= mz + 1e-9
     elif mz < 0.0:
         assert mz - 1e-9 <= wrench[3] <= 1e-9
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"mass_kg": 0.0}, "must be > 0"),
+    ({"torque_coefficient": float("nan")}, "finite"),
+    ({"rotor_speed_min_rad_s": 1200.0}, "rotor_speed_min_rad_s <= rotor_speed_max_rad_s"),
+    ({"motor_time_constant_s": -0.01}, "motor_time_constant_s"),
+    ({"rotor_directions": [1.0, -1.0, 0.5, 1.0]}, "+1 or -1"),
+    ({"inertia_kg_m2": [[0.03, 0.01, 0.0], [0.0, 0.03, 0.0], [0.0, 0.0, 0.05]]}, "symmetric positive definite"),
+    ({"rotor_positions_m": [[0.1, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.2, 0.0, 0.0], [-0.2, 0.0, 0.0]]}, "singular"),
+    # Every rotor 0.2 m forward of the Iris's: the centre of mass leaves the rotor polygon.
+    ({"rotor_positions_m": np.add(iris().rotor_positions_m, [0.2, 0.0, 0.0])}, "inside the rotor polygon"),
+])
+def test_vehicle_rejects_parameters_the_dynamics_cannot_use(change, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        replace(iris(), **change)

@@ -58,12 +58,34 @@ class Vehicle:
         object.__setattr__(self, "rotor_positions_m", _frozen_array(self.rotor_positions_m, (4, 3)))
         object.__setattr__(self, "rotor_directions", _frozen_array(self.rotor_directions, (4,)))
         object.__setattr__(self, "drag_body", _frozen_array(self.drag_body, (3,)))
+        problem = next(self._problems(), None)
+        if problem is not None:
+            raise ValueError(f"vehicle {self.name!r}: {problem}")
+
+    def _problems(self):
+        """What makes these parameters unusable by the dynamics and the allocator (first found first)."""
+        scalars = (self.mass_kg, self.thrust_coefficient, self.torque_coefficient, self.rotor_speed_min_rad_s,
+                   self.rotor_speed_max_rad_s, self.motor_time_constant_s)
+        arrays = (self.inertia_kg_m2, self.rotor_positions_m, self.rotor_directions, self.drag_body)
+        if not (all(np.isfinite(scalars)) and all(np.all(np.isfinite(a)) for a in arrays)):
+            yield "every parameter must be a finite number"
         if self.mass_kg <= 0 or self.thrust_coefficient <= 0 or self.rotor_speed_max_rad_s <= 0:
-            raise ValueError(f"vehicle {self.name!r}: mass, thrust coefficient and max rotor speed must be > 0")
+            yield "mass, thrust coefficient and max rotor speed must be > 0"
+        if not 0 <= self.rotor_speed_min_rad_s <= self.rotor_speed_max_rad_s:
+            yield "rotor speeds need 0 <= rotor_speed_min_rad_s <= rotor_speed_max_rad_s"
         if self.motor_time_constant_s < 0:
-            raise ValueError(f"vehicle {self.name!r}: motor_time_constant_s must be >= 0")
-        if np.any(np.linalg.eigvalsh(self.inertia_kg_m2) <= 0):
-            raise ValueError(f"vehicle {self.name!r}: inertia must be symmetric positive definite")
+            yield "motor_time_constant_s must be >= 0"
+        if not np.all(np.abs(self.rotor_directions) == 1.0):
+            yield "rotor_directions must each be +1 or -1"
+        J = self.inertia_kg_m2
+        if not np.allclose(J, J.T, rtol=1e-12, atol=0.0) or np.any(np.linalg.eigvalsh(J) <= 0):
+            yield "inertia must be symmetric positive definite"
+        A = self.allocation
+        if np.linalg.cond(A) > 1e12:
+            yield "the rotor layout gives a singular allocation matrix (thrusts cannot set every moment)"
+        elif np.any(np.linalg.solve(A, [1.0, 0.0, 0.0, 0.0]) <= 0):
+            yield ("the centre of mass must lie inside the rotor polygon: pure collective thrust needs "
+                   "every rotor to push (the allocator relies on it)")
 
     @property
     def allocation(self) -> np.ndarray:
