@@ -400,6 +400,22 @@ def test_csv_errors_name_the_file(tmp_path: Path, text: str, match: str) -> None
     assert str(path) in str(info.value)
 
 
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        # blank lines make file lines differ from row indices: the message names the file's line
+        (f"\n2,{ROW[2:]}\n\n1,nan,{ROW[4:]}\n0,{ROW[2:]}\n", "line 4 contains NaN or inf"),
+        (f"\n2,{ROW[2:]}\n\n1,{ROW[2:]}\n\n1,{ROW[2:]}\n", "duplicate time t = 1.0 s at line 6 (same as line 4)"),
+        (f"0,{ROW[2:]}\n\n2,{ROW[2:]}\n1,{ROW[2:]}\n", "times are not monotonic at line 4 (t = 2.0 s then 1.0 s)"),
+    ],
+)
+def test_csv_errors_give_the_exact_file_line(tmp_path: Path, text: str, message: str) -> None:
+    path = _write(tmp_path / "bad.csv", text)
+    with pytest.raises(ValueError) as info:
+        CsvTrajectory.from_file(path)
+    assert str(info.value) == f"{path}: {message}"
+
+
 def test_csv_unreadable_file(tmp_path: Path) -> None:
     missing = tmp_path / "nope.csv"
     with pytest.raises(ValueError, match="cannot read") as info:
@@ -415,6 +431,10 @@ def test_csv_array_constructor_validates() -> None:
         CsvTrajectory(t, z3, z3, z3, z3, np.array([0.0, np.nan]), np.zeros(2))
     with pytest.raises(ValueError, match="duplicate time"):
         CsvTrajectory(np.zeros(2), z3, z3, z3, z3, np.zeros(2), np.zeros(2))
+    with pytest.raises(ValueError, match=r"^src: b contains NaN or inf$"):
+        CsvTrajectory(t, z3, z3, z3, z3, np.array([0.0, np.nan]), np.zeros(2), source="src", row_names=["a", "b"])
+    with pytest.raises(ValueError, match=r"row_names must have one entry per row \(2\), got 1"):
+        CsvTrajectory(t, z3, z3, z3, z3, np.zeros(2), np.zeros(2), row_names=["a"])
     p = np.array([[1.0, 0, 0], [0, 0, 0]])
     desc = CsvTrajectory(t[::-1] + 3.0, p, z3, z3, z3, np.zeros(2), np.zeros(2))
     assert desc.time_offset_s == 3.0 and desc.sample(0.0).position[0] == 0.0

@@ -16,7 +16,7 @@ Conventions, so callers are not surprised:
 from __future__ import annotations
 
 from bisect import bisect_right
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -64,7 +64,8 @@ class CsvTrajectory:
     """A reference tabulated at discrete times, interpolated linearly (see module docstring).
 
     Rows may be in ascending or descending time; they are sorted ascending and time is shifted to
-    start at 0. Attributes ``times_s``, ``positions``, ``velocities``, ``accelerations``, ``jerks``
+    start at 0. ``row_names`` name the rows in error messages (default ``row i``; ``from_file`` passes
+    ``line N``). Attributes ``times_s``, ``positions``, ``velocities``, ``accelerations``, ``jerks``
     ((n, 3), ENU, SI), ``yaws`` (rad, unwrapped) and ``yaw_rates`` (rad/s) hold the sorted rows.
     """
 
@@ -79,6 +80,7 @@ class CsvTrajectory:
         yaw_rates: np.ndarray,
         *,
         source: str | None = None,
+        row_names: Sequence[str] | None = None,
     ) -> None:
         where = f"{source}: " if source else ""
         t = np.asarray(times, dtype=float)
@@ -87,6 +89,10 @@ class CsvTrajectory:
         n = t.shape[0]
         if n < 2:
             raise ValueError(f"{where}need at least 2 rows, got {n}")
+        if row_names is None:
+            row_names = [f"row {i}" for i in range(n)]
+        elif len(row_names) != n:
+            raise ValueError(f"{where}row_names must have one entry per row ({n}), got {len(row_names)}")
         cols = {
             "positions": _as_rows("positions", positions, 3, n, where),
             "velocities": _as_rows("velocities", velocities, 3, n, where),
@@ -98,8 +104,8 @@ class CsvTrajectory:
         table = np.column_stack([t, *cols.values()])
         finite = np.isfinite(table).all(axis=1)
         if not finite.all():
-            raise ValueError(f"{where}row {int(np.flatnonzero(~finite)[0])} contains NaN or inf")
-        order = ascending_order(t, lambda i: f"row {i}", where)
+            raise ValueError(f"{where}{row_names[int(np.flatnonzero(~finite)[0])]} contains NaN or inf")
+        order = ascending_order(t, lambda i: row_names[i], where)
         table = table[order]
 
         self.source: str | None = source
@@ -162,11 +168,7 @@ class CsvTrajectory:
                 except ValueError as exc:
                     raise ValueError(f"{name}: line {line_no} is not numeric ({exc})") from None
             raise
-        finite = np.isfinite(table).all(axis=1)
-        if not finite.all():
-            raise ValueError(f"{name}: line {lines[int(np.flatnonzero(~finite)[0])]} contains NaN or inf")
-        order = ascending_order(table[:, 0], lambda i: f"line {lines[i]}", f"{name}: ")
-        table = table[order]
+        # Non-finite values and the time order are checked once, by __init__, naming the file's lines.
         return cls(
             table[:, 0],
             table[:, 1:4],
@@ -176,6 +178,7 @@ class CsvTrajectory:
             table[:, 13],
             table[:, 14],
             source=name,
+            row_names=[f"line {line_no}" for line_no in lines],
         )
 
     def to_file(self, path: str | Path, descending: bool = True) -> None:
