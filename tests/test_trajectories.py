@@ -141,7 +141,15 @@ def test_min_snap_property(problem: tuple[list[list[float]], list[float]]) -> No
     if np.any(np.linalg.norm(np.diff(wp, axis=0), axis=1) < 1e-3):
         return
     ms = MinimumSnap(wp, durations_s=T)
-    np.testing.assert_allclose(ms.sample(ms.breaks_s).position, wp, rtol=0, atol=1e-9)
+    # Waypoint k is sampled on segment min(k, m - 1) at tau = 0 (or T at the last one). Horner's rounding
+    # error is at most about 2 * 7 * eps * sum_k |c_k| tau^k, which for 20 m jumps in 0.2 s segments
+    # followed by a long one reaches 1e7 * eps (a hypothesis-found case: 1.04e-9 m, 0.44 of that bound).
+    seg = np.minimum(np.arange(len(wp)), ms.n_segments - 1)
+    tau = ms.breaks_s - ms.breaks_s[seg]
+    terms = np.abs(ms.coefficients[seg]) * tau[:, None, None] ** np.arange(8)  # (n, 3, 8)
+    horner_bound = 16 * np.finfo(float).eps * terms.sum(axis=2)
+    err = np.abs(ms.sample(ms.breaks_s).position - wp)
+    assert np.all(err <= np.maximum(1e-9, horner_bound)), (err, horner_bound)
     for i in range(ms.n_segments - 1):
         left = piece_derivatives(ms.coefficients[i], T[i], 4)
         right = piece_derivatives(ms.coefficients[i + 1], 0.0, 4)
