@@ -122,6 +122,21 @@ def test_head_on_vertical_cylinder_deadlock_is_broken_to_the_right():
     assert m["final_position_error_m"] < 0.1  # measured 0.027
 
 
+def test_head_on_horizontal_cylinder_is_passed_perpendicular_to_its_axis():
+    """A horizontal cylinder (axis y, 2 m long) straight across the path: the vehicle cannot escape by
+    sliding along the axis (the projection C3BF leaves that motion free); it passes under or over it
+    (measured: under, z ~ 0.29 m at the axis, clearance 0.113 m) and reaches the goal."""
+    sc = scenario([[0, 0, 1.0], [6.0, 0, 1.0]], [cylinder([3, 0, 1], 0.4, 2.0, axis=(0, 1, 0))],
+                  name="head-on-horizontal-cylinder", extra_s=6.0)
+    log, m = fly(sc, "c3bf")
+    p = log.position
+    assert m["collision"] is False and m["min_clearance_m"] > 0.0
+    crossing = np.abs(p[:, 0] - 3.0) < 0.1
+    assert crossing.any() and np.all(np.abs(p[crossing, 2] - 1.0) > 0.4 + 0.3)  # above or below the safe radius
+    assert np.all(np.abs(p[:, 1]) < 0.05)  # no sliding along the axis
+    assert m["final_position_error_m"] < 0.1
+
+
 # ----------------------------------------------------------------------------- moving obstacle
 def test_obstacle_crossing_the_path():
     """A sphere moving at 1 m/s along +y crosses the straight path at x = 3 just when the reference is there."""

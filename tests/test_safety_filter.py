@@ -27,10 +27,12 @@ from quadcbf.safety.kernel import (
     STALL_MIN_SPEED_M_S,
     STALL_RATIO,
     rotor_filter,
+    tie_break_direction,
     velocity_filter,
 )
 from quadcbf.safety.obstacles import cylinder, pack, sphere
 from quadcbf.safety.qp import solve_projection_qp
+from quadcbf.safety.relative import relative_state
 from quadcbf.safety.rows import rotor_rows, velocity_rows
 from quadcbf.simulation.runner import filter_params
 from quadcbf.vehicle import iris
@@ -373,3 +375,25 @@ def test_rotor_filter_infeasible_when_surrounded(solver):
     assert np.all(np.isfinite(f)) and np.all(f >= 0.0) and np.all(f <= F_MAX + 1e-12)
     assert not np.allclose(f, f_nom)
     assert np.max(G @ f - b) < np.max(G @ f_nom - b)
+
+
+@given(seeds)
+@settings(max_examples=200, deadline=None)
+def test_tie_break_direction_opens_the_cone(seed):
+    """The deadlock bias is a unit vector perpendicular to the line of sight and, beside a cylinder, to
+    its axis (motion along the axis leaves the projected cone unchanged); for a vertical obstacle it is
+    the right-hand side p_rel x e3 of the line of sight (the documented rule)."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-2.0, 2.0, 3)
+    axis = unit(rng)
+    for ob, perpendicular_to_axis in ((cylinder(q + 2.0 * unit(rng), 0.4, 100.0, axis=axis), True),
+                                      (sphere(q + 2.0 * unit(rng), 0.4), False)):
+        packed = pack([ob])[0]
+        p_rel, _, P, _ = relative_state(q, np.zeros(3), packed, 0.0, 0.3)
+        d = tie_break_direction(p_rel, P, packed)
+        assert abs(np.linalg.norm(d) - 1.0) < 1e-12 and abs(d @ p_rel) < 1e-9 * np.linalg.norm(p_rel)
+        if perpendicular_to_axis:
+            assert abs(d @ ob.axis) < 1e-9
+    vertical = pack([cylinder([3.0, 0.0, 1.0], 0.4, 2.0)])[0]
+    p_rel, _, P, _ = relative_state(np.array([0.0, 0.0, 1.0]), np.zeros(3), vertical, 0.0, 0.3)
+    np.testing.assert_allclose(tie_break_direction(p_rel, P, vertical), [0.0, -1.0, 0.0], atol=1e-12)

@@ -13,9 +13,17 @@ from typing import Protocol
 
 import numpy as np
 
-from quadcbf.safety.kernel import N_FLAGS, FilterParams, is_stalled, mark_outcome, tie_break_nominal
+from quadcbf.safety.kernel import (
+    N_FLAGS,
+    FilterParams,
+    is_stalled,
+    mark_outcome,
+    rotor_problem,
+    tie_break_nominal,
+    velocity_problem,
+)
 from quadcbf.safety.qp_solvers import ProjectionSolver, make_solver
-from quadcbf.safety.rows import KIND_C3BF_ROTOR, rotor_rows, velocity_rows
+from quadcbf.safety.rows import KIND_C3BF_ROTOR
 from quadcbf.vehicle import VehicleArrays
 
 
@@ -51,18 +59,16 @@ class VelocityFilter:
                  solver: ProjectionSolver | None = None) -> None:
         self.params, self.obstacles, self.kv_over_m = params, np.ascontiguousarray(obstacles), kv_over_m
         self.solver = solver or make_solver("active-set", params.slack_weight)
-        self.lo, self.hi = np.full(3, -params.v_max_m_s), np.full(3, params.v_max_m_s)
 
     def __call__(self, t, x, nominal, a_d):
         fp, out = self.params, _outcome(len(self.obstacles))
-        G, b, out.barrier[:], inside = velocity_rows(x, t, a_d, self.obstacles, fp.kind, fp.kappa,
-                                                     fp.safe_extra_m, self.kv_over_m)
-        u, status, out.slack = self.solver.solve(nominal, G, b, self.lo, self.hi)
+        G, b, out.barrier[:], inside, lo, hi = velocity_problem(x, t, a_d, self.obstacles, fp, self.kv_over_m)
+        u, status, out.slack = self.solver.solve(nominal, G, b, lo, hi)
         tie = False
         if is_stalled(u, nominal):
             biased, tie = tie_break_nominal(x, t, nominal, G, u, b, self.obstacles, fp.safe_extra_m)
             if tie:
-                u, status, out.slack = self.solver.solve(biased, G, b, self.lo, self.hi)
+                u, status, out.slack = self.solver.solve(biased, G, b, lo, hi)
         mark_outcome(G, b, u, nominal, inside, status, tie, out.active, out.flags)
         return u, out
 
@@ -76,14 +82,11 @@ class RotorFilter:
                  solver: ProjectionSolver | None = None) -> None:
         self.params, self.obstacles, self.vehicle = params, np.ascontiguousarray(obstacles), vehicle
         self.solver = solver or make_solver("active-set", params.slack_weight)
-        self.lo = np.full(4, vehicle.thrust_coefficient * vehicle.rotor_speed_min_rad_s**2)
-        self.hi = np.full(4, vehicle.thrust_coefficient * vehicle.rotor_speed_max_rad_s**2)
 
     def __call__(self, t, x, nominal, a_d):
         fp, out = self.params, _outcome(len(self.obstacles))
-        G, b, out.barrier[:], inside = rotor_rows(x, t, self.obstacles, fp.kappa, fp.safe_extra_m + fp.offset_l_m,
-                                                  fp.offset_l_m, self.vehicle)
-        f, status, out.slack = self.solver.solve(nominal, G, b, self.lo, self.hi)
+        G, b, out.barrier[:], inside, lo, hi = rotor_problem(x, t, self.obstacles, fp, self.vehicle)
+        f, status, out.slack = self.solver.solve(nominal, G, b, lo, hi)
         mark_outcome(G, b, f, nominal, inside, status, False, out.active, out.flags)
         return f, out
 

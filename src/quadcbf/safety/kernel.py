@@ -2,13 +2,16 @@
 
 Hard cases (each reported per step through the returned flags):
 - infeasible rows: the QP solver relaxes every row with one heavily penalised slack and returns
-  the least-violating command (never the nominal command, never NaN); status 1;
+  the least-violating command (never the nominal command, never NaN); status 1. The infeasible
+  flag is raised for any status but "solved" (also a solver that stopped short, e.g. OSQP not
+  converging), so the log never hides a command that is not the exact optimum;
 - inside a safe radius: that obstacle's row becomes an escape condition (barriers.py);
 - head-on deadlock (velocity level): when the filter blocks progress, i.e. the safe command
   keeps less than STALL_RATIO of a nominal speed above STALL_MIN_SPEED_M_S, the nominal is
-  re-solved with a lateral bias of TIE_BREAK_GAIN |v_nom| (at most TIE_BREAK_MAX_M_S) towards the vehicle's right of the
-  blocking obstacle (direction p_rel x e3, or p_rel x e1 for an obstacle straight above or
-  below). The cone then opens on that side and the vehicle passes by the right.
+  re-solved with a lateral bias of TIE_BREAK_GAIN |v_nom| (at most TIE_BREAK_MAX_M_S) towards the
+  vehicle's right of the blocking obstacle (direction p_rel x e3, or p_rel x e1 for an obstacle
+  straight above or below); beside a cylinder, perpendicular to its axis as well (a horizontal
+  cylinder is passed over). The cone then opens on that side and the vehicle passes by.
 """
 
 from __future__ import annotations
@@ -19,9 +22,10 @@ import numpy as np
 from numba import njit
 
 from quadcbf.math3d import cross, norm3
-from quadcbf.safety.qp import STATUS_RELAXED, solve_projection_qp
+from quadcbf.safety.obstacles import COL_AXIS
+from quadcbf.safety.qp import STATUS_SOLVED, solve_projection_qp
 from quadcbf.safety.relative import relative_state
-from quadcbf.safety.rows import KIND_C3BF_ROTOR, rotor_rows, velocity_rows
+from quadcbf.safety.rows import rotor_rows, velocity_rows
 
 STALL_MIN_SPEED_M_S = 0.2
 STALL_RATIO = 0.25
@@ -57,6 +61,26 @@ def right_of(p_rel):
 
 
 @njit(cache=True)
+def tie_break_direction(p_rel, P, obstacle):
+    """Where to bias a blocked nominal: to the right of the line of sight, within the directions that
+    open the cone. Beside a cylinder (P != I) motion along its axis is free, so the bias must be
+    perpendicular to both the line of sight and the axis: p_rel x n, signed to the right (or upwards
+    when the line of sight is vertical). Vertical cylinders and spheres: right_of(p_rel)."""
+    right = right_of(p_rel)
+    if P[0, 0] + P[1, 1] + P[2, 2] > 2.5:  # sphere, or beyond a cylinder's end
+        return right
+    d = cross(p_rel, obstacle[COL_AXIS:COL_AXIS + 3])
+    n = norm3(d)
+    if n < 1e-9:
+        return right
+    d = d / n
+    s = d @ right
+    if s < 0.0 or (s == 0.0 and d[2] < 0.0):
+        d = -d
+    return d
+
+
+@njit(cache=True)
 def is_stalled(u, w_nom):
     speed = norm3(w_nom)
     return speed > STALL_MIN_SPEED_M_S and norm3(u) < STALL_RATIO * speed
@@ -75,8 +99,9 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, safe_extra_m):
                 best_gap, best = gap, i
     if best < 0:
         return w_nom.copy(), False
-    p_rel = relative_state(x[0:3], x[3:6], obstacles[best], t, safe_extra_m)[0]
-    return w_nom + min(TIE_BREAK_GAIN * norm3(w_nom), TIE_BREAK_MAX_M_S) * right_of(p_rel), True
+    p_rel, _, P, _ = relative_state(x[0:3], x[3:6], obstacles[best], t, safe_extra_m)
+    direction = tie_break_direction(p_rel, P, obstacles[best])
+    return w_nom + min(TIE_BREAK_GAIN * norm3(w_nom), TIE_BREAK_MAX_M_S) * direction, True
 
 
 @njit(cache=True)
@@ -84,9 +109,25 @@ def mark_outcome(G, b, w, w_nom, inside, status, tie, active_out, flags_out):
     for i in range(G.shape[0]):
         active_out[i] = G[i] @ w >= b[i] - ACTIVE_TOL
     flags_out[FLAG_CHANGED] = 1.0 if np.max(np.abs(w - w_nom)) > 1e-12 else 0.0
-    flags_out[FLAG_INFEASIBLE] = 1.0 if status == STATUS_RELAXED else 0.0
+    flags_out[FLAG_INFEASIBLE] = 1.0 if status != STATUS_SOLVED else 0.0  # relaxed, or the solver stopped
     flags_out[FLAG_TIE_BREAK] = 1.0 if tie else 0.0
     flags_out[FLAG_INSIDE] = 1.0 if np.any(inside) else 0.0
+
+
+@njit(cache=True)
+def velocity_problem(x, t, a_d, obstacles, fp, kv_over_m):
+    """The velocity-level QP: rows (G u <= b), barrier values, inside flags, and the speed box."""
+    G, b, h, inside = velocity_rows(x, t, a_d, obstacles, fp.kind, fp.kappa, fp.safe_extra_m, kv_over_m)
+    return G, b, h, inside, np.full(3, -fp.v_max_m_s), np.full(3, fp.v_max_m_s)
+
+
+@njit(cache=True)
+def rotor_problem(x, t, obstacles, fp, veh):
+    """The rotor-level QP on q = p + l R e3 (whose safe radius grows by l), with the thrust box."""
+    G, b, h, inside = rotor_rows(x, t, obstacles, fp.kappa, fp.safe_extra_m + fp.offset_l_m, fp.offset_l_m, veh)
+    lo = np.full(4, veh.thrust_coefficient * veh.rotor_speed_min_rad_s**2)
+    hi = np.full(4, veh.thrust_coefficient * veh.rotor_speed_max_rad_s**2)
+    return G, b, h, inside, lo, hi
 
 
 @njit(cache=True)
@@ -95,10 +136,8 @@ def velocity_filter(x, t, v_nom, a_d, obstacles, fp, kv_over_m, h_out, active_ou
 
     Returns (u, slack).
     """
-    G, b, h, inside = velocity_rows(x, t, a_d, obstacles, fp.kind, fp.kappa, fp.safe_extra_m, kv_over_m)
+    G, b, h, inside, lo, hi = velocity_problem(x, t, a_d, obstacles, fp, kv_over_m)
     h_out[:] = h
-    lo = np.full(3, -fp.v_max_m_s)
-    hi = np.full(3, fp.v_max_m_s)
     u, status, slack = solve_projection_qp(v_nom, G, b, lo, hi, fp.slack_weight)
     tie = False
     if is_stalled(u, v_nom):
@@ -115,15 +154,9 @@ def rotor_filter(x, t, thrusts_nom, obstacles, fp, veh, h_out, active_out, flags
 
     Returns (thrusts, slack).
     """
-    G, b, h, inside = rotor_rows(x, t, obstacles, fp.kappa, fp.safe_extra_m + fp.offset_l_m,
-                                 fp.offset_l_m, veh)
+    G, b, h, inside, lo, hi = rotor_problem(x, t, obstacles, fp, veh)
     h_out[:] = h
-    lo = np.full(4, veh.thrust_coefficient * veh.rotor_speed_min_rad_s**2)
-    hi = np.full(4, veh.thrust_coefficient * veh.rotor_speed_max_rad_s**2)
     f, status, slack = solve_projection_qp(thrusts_nom, G, b, lo, hi, fp.slack_weight)
     mark_outcome(G, b, f, thrusts_nom, inside, status, False, active_out, flags_out)
     return f, slack
 
-
-def is_rotor_level(kind: int) -> bool:
-    return kind == KIND_C3BF_ROTOR

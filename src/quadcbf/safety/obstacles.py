@@ -14,6 +14,8 @@ PACKED_WIDTH = 12
 
 def _vec3(values, name: str) -> np.ndarray:
     arr = np.array(values, dtype=float).reshape(3)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be three finite numbers, got {arr.tolist()}")
     arr.setflags(write=False)
     return arr
 
@@ -38,13 +40,14 @@ class Obstacle:
         object.__setattr__(self, "center_m", _vec3(self.center_m, "center"))
         object.__setattr__(self, "velocity_m_s", _vec3(self.velocity_m_s, "velocity"))
         axis = np.array(self.axis, dtype=float).reshape(3)
-        n = np.linalg.norm(axis)
-        if not np.isfinite(n) or n < 1e-9:
+        scale = np.max(np.abs(axis))  # normalise in two steps: no overflow for huge finite entries
+        if not np.isfinite(scale) or scale < 1e-9:
             raise ValueError("cylinder axis must be a non-zero finite vector")
-        object.__setattr__(self, "axis", _vec3(axis / n, "axis"))
+        axis = axis / scale
+        object.__setattr__(self, "axis", _vec3(axis / np.linalg.norm(axis), "axis"))
         if not (self.radius_m > 0 and np.isfinite(self.radius_m)):
             raise ValueError("radius must be a positive finite number")
-        if not self.height_m > 0:
+        if not self.height_m > 0:  # inf allowed: an unbounded cylinder
             raise ValueError("height must be positive")
 
     def center_at(self, t_s: float | np.ndarray) -> np.ndarray:

@@ -1,9 +1,12 @@
 """Relative kinematics of a point q of the vehicle and one packed obstacle.
 
 Spheres: p_rel = c - q, v_rel = c' - q'. A finite cylinder is treated as the capsule around its
-axis segment, lengthened at each end by ``end_extension_m`` (the vehicle radius plus margin, so
-the capsule contains the inflated cylinder): the relevant obstacle point is the segment point
-nearest to q. Beside the segment this is the seed's projection C3BF (eqs. 24-25): p_rel, v_rel
+axis segment, lengthened at each end by ``end_extension_m`` (the vehicle radius plus margin): the
+relevant obstacle point is the segment point nearest to q. (The capsule around the unlengthened
+segment would already contain the inflated cylinder; the lengthening is for the switch below. Its
+cost: on the axis the kept-out set reaches r + 2e beyond an end face instead of e, e = end_extension_m,
+and the filter and its "inside" flag treat a vehicle closer than that as too close.)
+Beside the segment this is the seed's projection C3BF (eqs. 24-25): p_rel, v_rel
 and a_rel are projected with P = I - n n^T, so motion along the axis is free. Beyond an end it is
 the sphere C3BF about the segment's end, which stays safe when the cylinder is approached along
 its axis. The switch between the two is where h jumps down (the sphere barrier counts axial
