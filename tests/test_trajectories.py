@@ -1,14 +1,16 @@
-"""Trajectory generators: minimum snap (checked against an independent QP), hover, Pegasus CSV."""
+"""Trajectory generators: minimum snap (checked against an independent KKT solve and OSQP), hover, Pegasus CSV."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+import osqp
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.polynomial import polynomial as npoly
+from scipy import sparse
 from scipy.linalg import null_space
 
 from quadcbf.trajectories.base import Reference, Trajectory
@@ -173,6 +175,42 @@ def test_snap_cost_matches_independent_qp(n: int, seed: int) -> None:
         snap = ms.sample(ms.breaks_s[i] + 0.5 * Ti * (nodes + 1.0)).snap
         quad += 0.5 * Ti * float(weights @ np.sum(snap**2, axis=1))
     assert ms.snap_cost() == pytest.approx(quad, rel=1e-9)
+
+
+def osqp_min_snap(H: np.ndarray, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """The reference problem solved by OSQP, an off-the-shelf QP solver: one QP per axis (they decouple).
+
+    eps 1e-7 with polishing: ADMM finds the active set (here every row, all equalities) and polishing then
+    solves that reduced KKT system with iterative refinement. Returns x (m*8, 3) and (status, polish status)
+    per axis.
+    """
+    P = sparse.csc_matrix(np.triu(2.0 * H))  # OSQP minimises 1/2 x'Px + q'x, upper triangle of P
+    legacy = osqp.__version__.startswith("0.")
+    polish = {"polish": True} if legacy else {"polishing": True}
+    x, status = np.zeros((H.shape[0], 3)), []
+    for axis in range(3):
+        solver = osqp.OSQP()
+        solver.setup(P=P, q=np.zeros(H.shape[0]), A=sparse.csc_matrix(A), l=b[:, axis], u=b[:, axis],
+                     eps_abs=1e-7, eps_rel=1e-7, max_iter=100_000, polish_refine_iter=50, verbose=False,
+                     **polish)
+        result = solver.solve() if legacy else solver.solve(raise_error=False)  # status asserted below
+        x[:, axis] = result.x
+        status.append((int(result.info.status_val), int(result.info.status_polish)))
+    return x, status
+
+
+@pytest.mark.parametrize(("n", "seed"), [*CASES, (20, 6)])
+def test_snap_cost_matches_osqp(n: int, seed: int) -> None:
+    """The issue's check: the same QP (all coefficients, equality constraints) handed to OSQP."""
+    wp, T = random_problem(n, seed)
+    ms = MinimumSnap(wp, durations_s=T)
+    H, A, x_ref = reference_qp(wp, T)
+    b = A @ x_ref  # waypoints, rest and continuity right-hand sides (x_ref is feasible to ~1e-12)
+    x_osqp, status = osqp_min_snap(H, A, b)
+    assert status == [(1, 1)] * 3  # solved, and polished (the active set was identified)
+    cost_osqp = float(np.einsum("ia,ij,ja->", x_osqp, H, x_osqp))
+    assert ms.snap_cost() == pytest.approx(cost_osqp, rel=1e-6)  # measured: within 1.5e-10 on these cases
+    np.testing.assert_allclose(to_unit_basis(ms), x_osqp, rtol=0, atol=1e-6 * np.abs(x_osqp).max())
 
 
 @pytest.mark.parametrize(("n", "seed"), [(3, 7), (5, 8), (10, 9)])
