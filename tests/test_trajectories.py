@@ -129,6 +129,43 @@ def test_min_snap_continuous_through_pop(n: int, seed: int) -> None:
         np.testing.assert_allclose(d, left[:5], rtol=0, atol=1e-6 * scale.max())
 
 
+def test_snap_steps_at_the_ends_by_the_closed_form() -> None:
+    """Documented in minsnap.py: v, a, j clamped at the ends, snap not (degree 7 has no room for it).
+
+    Ground truth for one segment: L (35 s^4 - 84 s^5 + 70 s^6 - 20 s^7), s = t / T, whose fourth
+    derivative at s = 0 and 1 is +-840 L / T^4. The Section VI mission: 17.9 m/s^4 at both ends.
+    """
+    p0, p1 = np.array([0.0, 0.0, 1.0]), np.array([6.0, 1.5, 1.2])
+    ms = MinimumSnap([p0, p1], speed_m_s=1.5)
+    L = float(np.linalg.norm(p1 - p0))
+    T_s = ms.duration_s
+    assert T_s == pytest.approx(L / 1.5, rel=1e-15)
+    unit = (p1 - p0) / L
+    step = 840.0 * L / T_s**4
+    assert step == pytest.approx(17.948, abs=1e-3)
+    for t, sign in ((0.0, 1.0), (T_s, -1.0)):
+        ref = ms.sample(t)
+        np.testing.assert_allclose(ref.snap, sign * step * unit, rtol=1e-9)
+        for field in ("velocity", "acceleration", "jerk"):
+            np.testing.assert_allclose(getattr(ref, field), 0.0, atol=1e-9)
+    for t in (-1e-9, T_s + 1e-9):  # held at rest outside: snap 0, so it steps there
+        assert np.all(ms.sample(t).snap == 0.0)
+    # the ends carry the largest snap of the flight
+    dense = np.linalg.norm(ms.sample(np.linspace(0.0, T_s, 4001)).snap, axis=1)
+    assert dense.max() == pytest.approx(step, rel=1e-9)
+    # several segments: still rest (v, a, j = 0) at the ends, snap not zero there, C6 at the waypoints
+    wp, durations = random_problem(5, 2)
+    multi = MinimumSnap(wp, durations_s=durations)
+    for t in (0.0, multi.duration_s):
+        d = multi.derivatives(t)
+        np.testing.assert_allclose(d[1:4], 0.0, atol=1e-9)
+        assert np.linalg.norm(d[4]) > 0.1
+    for i in range(multi.n_segments - 1):
+        left = piece_derivatives(multi.coefficients[i], multi.durations_s[i])
+        right = piece_derivatives(multi.coefficients[i + 1], 0.0)
+        assert np.all(np.abs(left - right) <= 1e-9 * np.abs(right).max(axis=1, keepdims=True)), (i, left - right)
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     st.integers(min_value=2, max_value=8).flatmap(

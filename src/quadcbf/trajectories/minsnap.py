@@ -8,6 +8,16 @@ snap cost is a quadratic form in them, so the optimum solves one symmetric posit
 system; it is block tridiagonal (3x3 blocks, one per interior waypoint), solved banded in O(n). The
 optimality conditions make the result C6: snap, crackle and pop are continuous too (the clamped
 septic spline). No QP solver is involved.
+
+The ends are clamped through jerk only. Degree 7 leaves no freedom to also clamp snap, so snap is
+not zero at the ends: it steps from 0 (the held state before t = 0) to s(0+) at t = 0, and from s(T-)
+back to 0 after t = T. For one segment of length L and duration T the curve is
+L (35 s^4 - 84 s^5 + 70 s^6 - 20 s^7), s = t / T, so the end snaps are +-840 L / T^4, the largest
+|snap| of the whole flight. Measured for the seed's Section VI mission (p0 (0, 0, 1) -> p1 (6, 1.5, 1.2),
+1.5 m/s: L = 6.19 m, T = 4.13 s): |snap| steps by 17.9 m/s^4 at both ends, so the controller's
+feed-forward Omega_d' (from F'' = m s_d) steps by 1.83 rad/s^2 (its interior peak is 1.32 rad/s^2),
+a moment step J Omega_d' of 0.053 N m on the Iris. Velocity, acceleration and jerk are zero at the ends,
+so the desired attitude and Omega_d stay continuous; only the angular-acceleration feed-forward jumps.
 """
 
 from __future__ import annotations
