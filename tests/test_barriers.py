@@ -21,12 +21,11 @@ from hypothesis import strategies as st
 from quadcbf.dynamics.rigid_body import state_derivative
 from quadcbf.dynamics.state import initial_state
 from quadcbf.safety.barriers import collision_cone, cone_condition, distance_condition
+from quadcbf.safety.config import KIND_C3BF, KIND_DISTANCE
 from quadcbf.safety.obstacles import Obstacle, cylinder, pack, sphere
 from quadcbf.safety.rows import (
     ESCAPE_GAIN_1_S,
     ESCAPE_SPEED_M_S,
-    KIND_C3BF,
-    KIND_DISTANCE,
     SMOOTHING_EPS_M_S,
     offset_point_dynamics,
     rotor_rows,

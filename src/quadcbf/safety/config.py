@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-FILTERS = ("none", "c3bf", "c3bf-rotor", "distance")
+KIND_NONE, KIND_C3BF, KIND_C3BF_ROTOR, KIND_DISTANCE = 0, 1, 2, 3
+FILTER_KINDS = {"none": KIND_NONE, "c3bf": KIND_C3BF, "c3bf-rotor": KIND_C3BF_ROTOR, "distance": KIND_DISTANCE}
+"""Filter names and the integer kinds the compiled kernels switch on."""
+FILTERS = tuple(FILTER_KINDS)
 SOLVERS = ("active-set", "osqp")
 
 

@@ -13,6 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
+from quadcbf.safety.config import KIND_C3BF_ROTOR
 from quadcbf.safety.kernel import (
     N_FLAGS,
     FilterParams,
@@ -23,7 +24,6 @@ from quadcbf.safety.kernel import (
     velocity_problem,
 )
 from quadcbf.safety.qp_solvers import ProjectionSolver, make_solver
-from quadcbf.safety.rows import KIND_C3BF_ROTOR
 from quadcbf.vehicle import VehicleArrays
 
 

@@ -15,19 +15,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from quadcbf.safety.qp import DEFAULT_SLACK_WEIGHT as _W
-from quadcbf.safety.qp import STATUS_RELAXED, STATUS_SOLVED, solve_projection_qp
-
-DEFAULT_SLACK_WEIGHT: float = _W
-"""Default w = 1e6. Stationarity in s gives 2 w s* = sum of the row multipliers, so the relaxed slack s*
-equals the least violation s_min achievable inside the box when the rows squeeze x from opposite sides
-(the usual infeasible case) and otherwise exceeds it by O(1/w): on 150 random infeasible problems (row
-norms 0.01..100) the excess was 0 in the median and at most 4e-4 row units. Larger weights gain
-little and shrink the scaled slack column 1/sqrt(w) of the active-set solver towards its dependency
-tolerance (w <= 1e12 is enforced); smaller ones let the filter trade violation for tracking."""
-
-
-SOLVER_NAMES: tuple[str, ...] = ("active-set", "osqp")
+from quadcbf.safety.config import SOLVERS
+from quadcbf.safety.qp import DEFAULT_SLACK_WEIGHT, STATUS_RELAXED, STATUS_SOLVED, solve_projection_qp
 
 _OSQP_LEGACY = osqp.__version__.startswith("0.")
 _OSQP_SOLVED = 1  # status_val of "solved" in both the 0.6.x and 1.x interfaces
@@ -176,4 +165,4 @@ def make_solver(name: str, slack_weight: float = DEFAULT_SLACK_WEIGHT) -> Projec
         return ActiveSetSolver(slack_weight)
     if name == "osqp":
         return OsqpSolver(slack_weight)
-    raise ValueError(f"unknown QP solver {name!r}; valid names: {', '.join(SOLVER_NAMES)}")
+    raise ValueError(f"unknown QP solver {name!r}; valid names: {', '.join(SOLVERS)}")

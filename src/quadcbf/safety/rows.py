@@ -19,10 +19,10 @@ from numba import njit
 
 from quadcbf.math3d import cross, dot3, mm3, mtv3, mv3, norm3
 from quadcbf.safety.barriers import cone_condition, distance_condition, escape_condition, unit_or_fallback
+from quadcbf.safety.config import KIND_DISTANCE
 from quadcbf.safety.relative import fallback_direction, relative_state
 from quadcbf.vehicle import GRAVITY_M_S2
 
-KIND_NONE, KIND_C3BF, KIND_C3BF_ROTOR, KIND_DISTANCE = 0, 1, 2, 3
 # Smoothing of |v_rel| in the collision cone, sqrt(|v_rel|^2 + eps^2). It keeps the row's normal
 # well defined near v_rel = 0 (where v_rel/|v_rel| would jump) and stays safe: a head-on approach
 # is allowed only at |v_rel| <= eps sqrt(|p_rel|^2 - r^2) / r, which is zero on the safe radius

@@ -13,8 +13,8 @@ from numba import njit
 from quadcbf.control.allocation import thrusts_to_rotor_speeds
 from quadcbf.control.geometric import REF_ACC, control_step, nominal_velocity
 from quadcbf.dynamics.rigid_body import rk4_step
+from quadcbf.safety.config import KIND_C3BF_ROTOR, KIND_NONE
 from quadcbf.safety.kernel import rotor_filter, velocity_filter
-from quadcbf.safety.rows import KIND_C3BF_ROTOR, KIND_NONE
 from quadcbf.simulation.clock import cycles
 from quadcbf.simulation.log import write_command
 

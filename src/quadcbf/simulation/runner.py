@@ -10,24 +10,21 @@ import numpy as np
 from quadcbf.control.geometric import reference_table
 from quadcbf.dynamics.backend import EmbeddedBackend, PhysicsBackend
 from quadcbf.dynamics.state import STATE_SIZE, initial_state
-from quadcbf.safety.config import SafetyConfig
+from quadcbf.safety.config import FILTER_KINDS, SafetyConfig
 from quadcbf.safety.filters import SafetyFilter, make_filter
 from quadcbf.safety.kernel import N_FLAGS, FilterParams
 from quadcbf.safety.obstacles import pack
-from quadcbf.safety.rows import KIND_C3BF, KIND_C3BF_ROTOR, KIND_DISTANCE, KIND_NONE
+from quadcbf.safety.qp import DEFAULT_SLACK_WEIGHT
 from quadcbf.scenarios.model import Scenario
 from quadcbf.simulation.clock import cycles_per_second
 from quadcbf.simulation.log import CMD_WIDTH, FlightLog
 from quadcbf.simulation.loop import fly
 from quadcbf.simulation.plugin_loop import fly_plugins
 
-FILTER_KINDS = {"none": KIND_NONE, "c3bf": KIND_C3BF, "c3bf-rotor": KIND_C3BF_ROTOR, "distance": KIND_DISTANCE}
-SLACK_WEIGHT = 1e6
-
 
 def filter_params(safety: SafetyConfig, vehicle_radius_m: float) -> FilterParams:
     return FilterParams(FILTER_KINDS[safety.filter], float(safety.kappa), float(vehicle_radius_m + safety.margin_m),
-                        float(safety.v_max_m_s), float(safety.offset_l_m), SLACK_WEIGHT)
+                        float(safety.v_max_m_s), float(safety.offset_l_m), DEFAULT_SLACK_WEIGHT)
 
 
 def with_filter(scenario: Scenario, filter_name: str | None = None, solver: str | None = None) -> Scenario:
