@@ -274,6 +274,35 @@ def test_allocation_matrix_matches_geometry(make):
         np.testing.assert_allclose(thrust_world, f.sum() * rotation(x) @ E3, rtol=1e-12, atol=1e-14)
 
 
+@pytest.mark.parametrize("cmd", [
+    [2000.0, -300.0, 700.0, 100.0],  # above max, negative, inside, below min
+    [2000.0, 2000.0, 2000.0, 2000.0],  # all above max
+    [-50.0, 0.0, 100.0, 140.0],  # all below min
+])
+def test_rotor_speed_command_is_clipped_by_the_dynamics(cmd):
+    """No motor lag: the rotors run at clip(cmd, 150, 1100) rad/s at once, and that speed drives the thrust.
+
+    Ground truth from the clipped speeds, independently of the integrator: one step of dt = 1 ms from rest,
+    level, gives v_z = (k_f sum w_i^2 / m - g) dt and Omega = J^-1 A[1:] k_f w^2 dt, up to the tilt
+    (O(dt^2)) and the gyroscopic term (O(|Omega|^2 dt)): measured relative errors 1e-8 and 3.9e-6,
+    asserted 1e-6 and 1e-4. Unclipped speeds would put v_z 3.5 % (all below min) to 120x (mixed) off.
+    """
+    vehicle = replace(IRIS, name="iris-idle", rotor_speed_min_rad_s=150.0)
+    cmd = np.array(cmd)
+    clipped = np.clip(cmd, 150.0, vehicle.rotor_speed_max_rad_s)
+    assert vehicle.rotor_speed_max_rad_s == 1100.0 and not np.array_equal(clipped, cmd)
+    dt = 1e-3
+    x = rk4_step(initial_state([0.0, 0.0, 1.0]), cmd, dt, vehicle.arrays())
+    np.testing.assert_array_equal(x[ROTORS], clipped)
+    thrusts = vehicle.thrust_coefficient * clipped**2
+    vz = (thrusts.sum() / vehicle.mass_kg - GRAVITY_M_S2) * dt
+    omega = np.linalg.solve(vehicle.inertia_kg_m2, vehicle.allocation[1:] @ thrusts) * dt
+    assert abs(x[VEL][2] - vz) < 1e-6 * abs(vz)
+    assert np.max(np.abs(x[OMEGA] - omega)) < 1e-4 * np.max(np.abs(omega))
+    unclipped = vehicle.thrust_coefficient * cmd**2
+    assert abs((unclipped.sum() / vehicle.mass_kg - GRAVITY_M_S2) * dt - vz) > 0.03 * abs(vz)
+
+
 # ---------------------------------------------------------------------------------------------------
 # Saturation policy
 # ---------------------------------------------------------------------------------------------------
@@ -314,13 +343,20 @@ def test_negative_collective_keeps_the_roll_moment():
     assert abs(wrench[0] - lp.fun) < 1e-9
 
 
-def test_huge_yaw_request_does_not_cost_roll_pitch_or_collective():
-    thrusts = allocate(WEIGHT, [0.3, -0.2, 50.0])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_huge_yaw_request_does_not_cost_roll_pitch_or_collective(sign):
+    """50 N m of yaw is ~30x what fits: the collective and roll/pitch are kept and the yaw is the most
+    the rotor box allows with them, which an independent LP gives (measured +1.5705 / -1.5036 N m)."""
+    thrusts = allocate(WEIGHT, [0.3, -0.2, sign * 50.0])
     assert in_bounds(thrusts)
     wrench = A_IRIS @ thrusts
     np.testing.assert_allclose(wrench[:3], [WEIGHT, 0.3, -0.2], atol=1e-9)
-    assert 0.5 < wrench[3] < 50.0  # as much yaw as fits (measured 1.57 N m), same sign
-    assert thrusts.min() < 1e-9 or thrusts.max() > F_MAX - 1e-9  # yaw stopped at a bound
+    f_min = IRIS.thrust_coefficient * IRIS.rotor_speed_min_rad_s**2
+    # extreme yaw moment over thrusts in [f_min, f_max] with (f, Mx, My) fixed: linprog minimises
+    lp = linprog(-sign * A_IRIS[3], A_eq=A_IRIS[:3], b_eq=[WEIGHT, 0.3, -0.2], bounds=[(f_min, F_MAX)] * 4)
+    assert lp.status == 0
+    assert abs(wrench[3] - (-sign * lp.fun)) < 1e-9
+    assert sign * wrench[3] > 1.0  # same sign as asked, and far from zero
 
 
 def test_excess_roll_pitch_keeps_moment_direction():
