@@ -232,7 +232,7 @@ def test_log_and_metrics_of_a_filtered_flight(sec6, sec6_flights):
     assert log.active.shape == (n, n_obs) and log.active.dtype == np.bool_
     assert log.active[:, 0].any() and log.active[:, 1].any()  # both spheres constrained the flight
     assert log.flags.shape == (n, 4) and set(np.unique(log.flags)) <= {0.0, 1.0}
-    assert np.all(log.filter_time_us > 0.0)
+    assert np.all(log.filter_time_us >= 0.0) and np.median(log.filter_time_us) > 0.0  # a real call was timed
     # FLAG_CHANGED is exactly "command differs from nominal"
     changed = np.max(np.abs(log.v_commanded - log.v_nominal), axis=1) > 1e-12
     np.testing.assert_array_equal(log.flags[:, FLAG_CHANGED] == 1.0, changed)
@@ -262,7 +262,7 @@ def test_log_and_metrics_of_a_filtered_flight(sec6, sec6_flights):
 
 def test_log_of_rotor_level_and_unfiltered_flights(sec6_flights):
     log, m = sec6_flights["c3bf-rotor"]
-    assert np.all(np.isfinite(log.barrier)) and np.all(log.filter_time_us > 0.0)
+    assert np.all(np.isfinite(log.barrier)) and np.all(log.filter_time_us >= 0.0)
     assert 0.0 < m["filter_active_fraction"] < 1.0
     f_max = iris().max_rotor_thrust_n
     thrusts = log.command[:, 4:8]

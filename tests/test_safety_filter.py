@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from quadcbf.control.gains import ControllerGains
+from quadcbf.dynamics.rigid_body import rk4_step
 from quadcbf.safety.config import SafetyConfig
 from quadcbf.safety.filters import make_filter
 from quadcbf.safety.kernel import (
@@ -304,6 +305,35 @@ def test_escape_from_inside_a_safe_radius_increases_separation():
             assert u @ (-nearest) > 0.0  # away from the obstacle point
 
 
+@pytest.mark.parametrize("center_offset", [(0.3, 0.1, -0.2), (-0.2, 0.0, 0.3), (0.0, 0.4, 0.0)])
+def test_rotor_escape_from_inside_a_safe_radius_increases_separation(center_offset):
+    """Rotor level, the offset point q inside a sphere's safe radius at hover: the filtered thrusts, flown
+    on the full dynamics (RK4, independent of the rows' model), move q away from the centre within 0.1 s;
+    the hover thrusts do not (they hold q still)."""
+    fp = filter_params(SafetyConfig(filter="c3bf-rotor"), VEHICLE_RADIUS)
+    x = np.zeros(22)
+    x[2] = 1.0
+    x[6:15] = np.eye(3).reshape(9)
+    x[18:22] = VEHICLE.hover_rotor_speeds_rad_s
+    q0 = x[0:3] + fp.offset_l_m * np.array([0.0, 0.0, 1.0])
+    center = q0 + np.array(center_offset)
+    packed = pack([sphere(center, 0.5)])
+    f, outcome = make_filter(fp, packed, VEH, K_V)(0.0, x, VEHICLE.hover_thrusts_n, np.zeros(3))
+    assert outcome.flags[FLAG_INSIDE] == 1 and outcome.flags[FLAG_CHANGED] == 1
+
+    def separation_after(thrusts, duration_s=0.1, steps=50):
+        y = x.copy()
+        speeds = np.sqrt(np.maximum(thrusts, 0.0) / VEHICLE.thrust_coefficient)
+        for _ in range(steps):
+            y = rk4_step(y, speeds, duration_s / steps, VEH)
+        q = y[0:3] + fp.offset_l_m * y[6:15].reshape(3, 3)[:, 2]
+        return np.linalg.norm(center - q)
+
+    d0 = np.linalg.norm(center - q0)
+    assert separation_after(f) > d0 + 1e-3
+    assert abs(separation_after(VEHICLE.hover_thrusts_n) - d0) < 1e-6
+
+
 # ----------------------------------------------------------------------------- rotor level
 def random_rotor_problem(seed, hard=False):
     rng = np.random.default_rng(seed)
@@ -350,8 +380,8 @@ def test_rotor_filter_properties(seed, hard):
     f_k, _ = rotor_filter(x, 0.0, f_nom, packed, fp, VEH, h_out, active_out, flags_out)
     np.testing.assert_allclose(f_k, f, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(flags_out, outcome.flags)
-    if osqp_converged:  # thrusts are O(5 N): OSQP's absolute tolerance scales with the data
-        np.testing.assert_allclose(results["osqp"][0], f, atol=SOLVER_TOL * F_MAX)
+    if osqp_converged:  # measured worst 1e-10 N on 3000 problems
+        np.testing.assert_allclose(results["osqp"][0], f, atol=SOLVER_TOL)
     if outcome.flags[FLAG_INFEASIBLE] == 0:
         assert np.all(G @ f <= b + ROW_TOL)
     else:
@@ -360,6 +390,30 @@ def test_rotor_filter_properties(seed, hard):
     if bool(np.all(G @ f_nom <= b)) and box_ok(f_nom, lo, hi, tol=0.0):
         np.testing.assert_array_equal(f, f_nom)
         assert outcome.flags[FLAG_CHANGED] == 0
+
+
+def test_osqp_rotor_agreement_rate_on_a_fixed_corpus():
+    """Rotor level, 600 seeded problems (a third with hard cases): OSQP agrees with the active-set solver
+    to 1e-6 N whenever it converges, and converges on nearly all (the property test above skips the
+    rare non-converged solves; this bounds how many there are)."""
+    disagree, not_converged, infeasible, worst = 0, 0, 0, 0.0
+    for seed in range(600):
+        fp, packed, x, f_nom = random_rotor_problem(seed, hard=seed % 3 == 0)
+        f, outcome = make_filter(fp, packed, VEH, K_V, "active-set")(0.0, x, f_nom, np.zeros(3))
+        osqp_filter = make_filter(fp, packed, VEH, K_V, "osqp")
+        f_o, outcome_o = osqp_filter(0.0, x, f_nom, np.zeros(3))
+        infeasible += int(outcome.flags[FLAG_INFEASIBLE])
+        if osqp_filter.solver.converged:
+            err = float(np.max(np.abs(f - f_o)))
+            worst = max(worst, err)
+            disagree += int(err > SOLVER_TOL or not np.array_equal(outcome.flags, outcome_o.flags))
+        else:
+            not_converged += 1
+    print(f"\nrotor level, OSQP vs active-set on 600 problems ({infeasible} infeasible): worst |df| "
+          f"{worst:.2e} N when converged, {not_converged} not converged")
+    assert infeasible > 10
+    assert disagree == 0
+    assert not_converged <= 3  # <= 0.5%
 
 
 @pytest.mark.parametrize("solver", ["active-set", "osqp"])
