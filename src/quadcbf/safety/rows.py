@@ -10,6 +10,11 @@ with A_M the moment rows of the allocation matrix, so a_rel = -a0 - G_q f.
 Either way a_rel = alpha + B w, and each barrier condition g . P a_rel + c0 >= 0 becomes
     -(P g)^T B w <= (P g) . alpha + c0,
 normalised to a unit row. Rows also report h and whether the vehicle is inside the safe radius.
+
+Model assumptions, each exact for the defaults: the velocity-level model holds when the controller
+feeds forward the body drag (``drag_feedforward``, on by default; without it the drag acts as an
+unmodelled deceleration); the rotor level treats the commanded thrusts as applied, exact without a
+motor lag (the Pegasus default) and approximate with one.
 """
 
 from __future__ import annotations
