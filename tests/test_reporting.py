@@ -7,7 +7,6 @@ from __future__ import annotations
 import csv
 import re
 from html.parser import HTMLParser
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from PIL import Image
 
+from helpers import axes_boxes, axes_pixels, colourful_fraction, recording_axes_boxes, shows_data
 from quadcbf.reporting import animation as anim_mod
 from quadcbf.reporting.animation import animate_flight
 from quadcbf.reporting.html_report import write_report
@@ -55,43 +55,28 @@ def logs():
 
 
 @pytest.fixture(scope="module")
-def flown(logs, tmp_path_factory):
-    """Plots of every flight and the metrics, written once for the module."""
+def rendered(logs, tmp_path_factory):
+    """Plots of every flight and the metrics, written once for the module; while plotting, the axes boxes
+    of every saved figure (as drawn) and pyplot's figure numbers before and after are recorded."""
+    import matplotlib.pyplot as plt
+
     root = tmp_path_factory.mktemp("report")
     flights, metrics = [], []
-    for (scenario, name), log in logs.items():
-        plots = plot_flight(log, root / f"{scenario}_{name}")
-        flights.append({"scenario": scenario, "filter": name, "plots": plots})
-        metrics.append(flight_metrics(log))
-    return root, flights, metrics
+    fignums_before = plt.get_fignums()
+    with recording_axes_boxes() as boxes:
+        for (scenario, name), log in logs.items():
+            plots = plot_flight(log, root / f"{scenario}_{name}")
+            flights.append({"scenario": scenario, "filter": name, "plots": plots})
+            metrics.append(flight_metrics(log))
+    return (root, flights, metrics), boxes, (fignums_before, plt.get_fignums())
+
+
+@pytest.fixture(scope="module")
+def flown(rendered):
+    return rendered[0]
 
 
 # ---------------------------------------------------------------- plots
-
-
-def colourful_fraction(rgb: np.ndarray) -> float:
-    """Share of saturated pixels: data lines and patches are coloured, grid, frame and text are grey."""
-    spread = rgb.max(axis=-1).astype(int) - rgb.min(axis=-1).astype(int)
-    return float(np.mean(spread > 40))
-
-
-def axes_pixels(png: Path, fig: Figure) -> list[np.ndarray]:
-    """The pixels inside each axes of ``fig`` (built by the same function at the same size) in the PNG."""
-    rgb = np.asarray(Image.open(png).convert("RGB"))
-    h, w = rgb.shape[:2]
-    assert (w, h) == tuple(int(round(v * DPI)) for v in fig.get_size_inches())
-    crops = []
-    for ax in fig.axes:
-        box = ax.get_position()
-        x0, x1 = max(int(box.x0 * w), 0) + 2, min(int(box.x1 * w), w) - 2
-        y0, y1 = max(int((1 - box.y1) * h), 0) + 2, min(int((1 - box.y0) * h), h) - 2
-        crops.append(rgb[y0:y1, x0:x1])
-    return crops
-
-
-def shows_data(crop: np.ndarray) -> bool:
-    colours = len(np.unique(crop.reshape(-1, 3), axis=0))
-    return colourful_fraction(crop) > 0.003 and colours > 8
 
 
 def test_an_empty_axis_is_not_taken_for_data(tmp_path):
@@ -103,7 +88,7 @@ def test_an_empty_axis_is_not_taken_for_data(tmp_path):
     ax.set_title("empty")
     png = tmp_path / "empty.png"
     figure_image(fig).save(png)
-    assert not any(shows_data(c) for c in axes_pixels(png, fig))
+    assert not any(shows_data(c) for c in axes_pixels(png, axes_boxes(fig, DPI)))
 
 
 def test_plot_flight_writes_the_six_pngs(flown):
@@ -117,11 +102,13 @@ def test_plot_flight_writes_the_six_pngs(flown):
 
 
 @pytest.mark.parametrize("name", PLOT_NAMES)
-def test_every_plot_shows_data_in_every_axes(name, logs, flown):
-    _, flights, _ = flown
+def test_every_plot_shows_data_in_every_axes(name, rendered):
+    (_, flights, _), boxes, _ = rendered
     for f in flights:
-        fig = FIGURES[name](flight_series(logs[(f["scenario"], f["filter"])]))
-        for crop in axes_pixels(f["plots"][name], fig):
+        png = f["plots"][name]
+        crops = axes_pixels(png, boxes[png])
+        assert crops, (f["scenario"], f["filter"], name)
+        for crop in crops:
             assert shows_data(crop), (f["scenario"], f["filter"], name)
 
 
@@ -183,12 +170,11 @@ def test_collisions_are_shaded(logs):
     assert all(len(ax.collections) >= 1 for ax in fig.axes)
 
 
-def test_plotting_registers_no_pyplot_figures(logs, tmp_path):
-    import matplotlib.pyplot as plt
-
-    before = plt.get_fignums()
-    plot_flight(logs[("blocked", "none")], tmp_path)
-    assert plt.get_fignums() == before
+def test_plotting_registers_no_pyplot_figures(rendered):
+    """pyplot's figure list is unchanged by the module's plot_flight calls (24 figures)."""
+    (_, flights, _), boxes, (before, after) = rendered
+    assert len(boxes) == 6 * len(flights) == 24  # every figure went through the recorded path
+    assert after == before
 
 
 # ---------------------------------------------------------------- tables
