@@ -6,13 +6,15 @@ waypoints), and 1-3 obstacles of radius 0.3-0.6 m (spheres, vertical cylinders o
 cylinders across the path) centred on the path at 30-70 % of its length, offset sideways by at most half a
 radius, so the unfiltered flight must collide (checked for every field). Flights last trajectory + 3 s.
 
-Measured with seed 2024 (50 fields, c3bf cone smoothing 0.5 m/s, rotor-level l = 0.05 m), ~4.5 s for the
-200 flights:
+Measured with seed 2024 (50 fields, c3bf cone smoothing 0.5 m/s, rotor-level l = 0.05 m, safety code as of
+83622aa), ~4 s for the 200 flights; printed at the end of every run ("measured" section, tests/conftest.py):
     none       collision rate 100 %, mean min clearance -0.58 m
-    c3bf       collision rate 0 %, min clearance 0.105 m, mean 0.155 m, goal reached (< 0.3 m) 100 %
-    distance   collision rate 0 %, min clearance 0.27 m, goal reached 94 % (wide detours, slow to settle)
-    c3bf-rotor collision rate 0 %, min clearance 0.11 m, goal reached 98 %: in 1 field the Iris tilts to
-               91 deg (with l = 0.1 m: 4 fields, up to 147 deg) (a finding, printed, not asserted)
+    c3bf       collision rate 0 %, min clearance 0.104 m, mean 0.152 m, goal reached (< 0.3 m) 100 %
+    distance   collision rate 0 %, min clearance 0.085 m, goal reached 80 % (wide detours, slow to settle)
+    c3bf-rotor collision rate 0 %, min clearance 0.108 m, goal reached 98 %: in 1 field the Iris tilts to
+               91 deg (with l = 0.1 m: 4 fields, up to 147 deg)
+Asserted: every nominal path collides; no collision with c3bf (and its goal rate >= 90 %), distance or
+c3bf-rotor at their defaults. Goal rates of the last two and the tilts are findings, printed only.
 """
 
 from __future__ import annotations
@@ -64,7 +66,7 @@ def random_field(rng: np.random.Generator, index: int) -> Scenario:
 
 
 @pytest.fixture(scope="module")
-def campaign():
+def campaign(terminal_summary):
     rng = np.random.default_rng(SEED)
     fields = [random_field(rng, i) for i in range(N_FIELDS)]
     start = time.perf_counter()
@@ -90,7 +92,7 @@ def campaign():
                      f"{s['max_final_error_m']:.2f} m  infeasible-step flights {s['infeasible_flights']}  max tilt "
                      f"{s['max_tilt_deg']:.0f} deg ({s['flipped_flights']} flights > 90 deg)")
     text = "\n".join(lines)
-    print("\n" + text)
+    terminal_summary(text)  # shown after the results of a normal run, -q included (tests/conftest.py)
     return fields, results, summary, text
 
 
@@ -111,10 +113,11 @@ def test_c3bf_never_collides_and_reaches_the_goal(campaign):
     assert summary["c3bf"]["goal_rate"] >= 0.9, text
 
 
-def test_distance_and_rotor_level_are_reported(campaign):
-    """Findings, printed, not asserted against: only that the numbers exist and are sane."""
-    _, results, summary, text = campaign
-    for f in ("distance", "c3bf-rotor"):
-        assert len(results[f]) == N_FIELDS
-        assert 0.0 <= summary[f]["collision_rate"] <= 1.0, text
-        assert np.isfinite(summary[f]["mean_min_clearance_m"]), text
+@pytest.mark.parametrize("name", ["distance", "c3bf-rotor"])
+def test_the_other_filters_never_collide_at_their_defaults(campaign, name):
+    """Measured: no collision for either (min clearance +0.085 m and +0.108 m). Their detours and tilts
+    (goal reached 80 % and 98 %; c3bf-rotor tilts past 90 deg in 1 field) are findings, printed only."""
+    fields, results, summary, text = campaign
+    hits = [(fields[i].name, round(m["min_clearance_m"], 3)) for i, m in enumerate(results[name]) if m["collision"]]
+    assert not hits, f"{name} collided in {hits}\n{text}"
+    assert summary[name]["min_clearance_m"] > 0.0, text
