@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import pickle
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,9 @@ from quadcbf.safety.config import SafetyConfig
 from quadcbf.safety.geometry import center_distance_m, surface_distance_m
 from quadcbf.safety.obstacles import cylinder, sphere
 from quadcbf.scenarios import loader
+from quadcbf.scenarios.library import shipped_scenarios
 from quadcbf.scenarios.loader import ScenarioError, load_scenario, parse_scenario
+from quadcbf.scenarios.model import Scenario
 
 HEAD = 'name = "t"\nduration = 5.0\n'
 TRAJ = '[trajectory]\nkind = "minsnap"\nwaypoints = [[0, 0, 1], [4, 0, 1]]\nspeed = 1.0\n'
@@ -238,6 +241,45 @@ ERROR_CASES = [
     pytest.param(doc("[safety]\nmargin_m = 0.1\n"), "safety.margin_m",
                  r"unknown key 'margin_m'; did you mean 'margin'\? \(allowed keys: filter, kappa, margin, "
                  r"v_max, offset_l, solver\)", id="safety-unknown"),
+    # physically sensible ranges (scenarios/limits.py, docs/scenarios.md "Ranges")
+    pytest.param(doc(traj=traj("waypoints = [[0, 0, 1], [4, 0, 1]]\ndurations = [1e-300]")),
+                 "trajectory.durations[0]", r"must be between 0.05 and 10000 s, got 1e-300$",
+                 id="durations-tiny"),
+    pytest.param(doc(traj=traj("waypoints = [[0, 0, 1], [4, 0, 1]]\ndurations = [1e300]")),
+                 "trajectory.durations[0]", r"must be between 0.05 and 10000 s, got 1e\+300$",
+                 id="durations-huge"),
+    pytest.param(doc(traj=traj("waypoints = [[0, 0, 1], [4, 0, 1]]\nspeed = 1e-300")), "trajectory.speed",
+                 r"must be between 0.01 and 100 m/s, got 1e-300$", id="speed-tiny"),
+    pytest.param(doc(traj=traj("waypoints = [[0, 0, 1], [4, 0, 1]]\nspeed = 1e300")), "trajectory.speed",
+                 r"must be between 0.01 and 100 m/s, got 1e\+300$", id="speed-huge"),
+    pytest.param(doc(traj=traj("waypoints = [[0, 0, 1], [4, 0, 1], [4, 500, 1]]\nspeed = 0.01")),
+                 "trajectory.speed", r"0.01 m/s makes segment 1 \(500 m\) last 5e\+04 s, more than the 10000 s",
+                 id="speed-too-slow-for-the-distance"),
+    pytest.param(doc(traj=traj("waypoints = [[0, 0, 1], [1e308, 0, 1]]\nspeed = 1.0")),
+                 "trajectory.waypoints[1][0]", r"must be between -100000 and 100000 m, got 1e\+308$",
+                 id="waypoint-huge"),
+    pytest.param(doc("[initial]\nvelocity = [1e300, 0, 0]\n"), "initial.velocity",
+                 r"initial speed 1e\+300 m/s is more than the 100 m/s allowed", id="initial-speed-huge"),
+    pytest.param(doc("[initial]\nposition = [0, -2e5, 1]\n"), "initial.position[1]",
+                 r"must be between -100000 and 100000 m, got -2e\+05", id="initial-position-far"),
+    pytest.param(doc(sphere_at(extra="velocity = [0, 80, 80]")), "obstacles[0].velocity",
+                 r"obstacle speed 113 m/s is more than the 100 m/s allowed", id="obstacle-speed-huge"),
+    pytest.param(doc(cyl_at("height = 1e300")), "obstacles[0].height",
+                 r"must be between 0 and 100000 m, got 1e\+300", id="height-huge"),
+    pytest.param(doc(head='name = "t"\nduration = 1e12\n'), "duration",
+                 r"1e\+12 s at sim.control_hz = 500 Hz is 5e\+14 control ticks, more than the 1,000,000 a flight "
+                 r"log may hold", id="duration-too-many-ticks"),
+    pytest.param(doc("[sim]\nphysics_hz = 1e5\ncontrol_hz = 100\n", head='name = "t"\nduration = 2000\n'),
+                 "duration", r"2e\+03 s at sim.physics_hz = 1e\+05 Hz is 2e\+08 physics steps, more than the "
+                 r"100,000,000 allowed", id="duration-too-many-physics-steps"),
+    pytest.param(doc("[sim]\nphysics_hz = 1\ncontrol_hz = 1\n"), "sim.physics_hz",
+                 r"must be between 50 and 100000 Hz, got 1$", id="rates-too-slow"),
+    pytest.param(doc("[sim]\nphysics_hz = 1e12\ncontrol_hz = 1e12\n"), "sim.physics_hz",
+                 r"must be between 50 and 100000 Hz, got 1e\+12$", id="rates-too-fast"),
+    pytest.param(doc("[sim]\nphysics_hz = 500\ncontrol_hz = 10\n"), "sim.control_hz",
+                 r"must be between 50 and 100000 Hz, got 10$", id="control-too-slow"),
+    pytest.param(doc(traj=traj('file = "."', kind="csv")), "trajectory.file",
+                 r"is a directory, not a trajectory file: ", id="csv-directory"),
     # the start against the obstacles (clearance = surface distance - vehicle radius)
     pytest.param(doc("[initial]\nposition = [0, 0, 1]\n" + sphere_at("[0.58, 0, 1]")), "initial.position",
                  r"starts inside obstacles\[0\] \(clearance -0.12 m\)$", id="start-inside-sphere"),
@@ -400,15 +442,48 @@ def test_defaults(tmp_path: Path) -> None:
     np.testing.assert_array_equal(s.initial_velocity_m_s, np.zeros(3))
     assert s.obstacles == ()
     assert s.gains == ControllerGains()
-    assert s.safety == SafetyConfig(filter="none")
+    assert s.safety == SafetyConfig() and s.safety.filter == "c3bf"
     assert s.description == ""
 
 
-def test_safety_without_filter_keeps_none_and_other_defaults(tmp_path: Path) -> None:
+def test_the_default_filter_is_c3bf_in_files_and_in_the_model(tmp_path: Path) -> None:
     s = load_scenario(write(tmp_path, doc("[safety]\nkappa = 2.5\n")))
-    assert s.safety == SafetyConfig(filter="none", kappa=2.5)
-    s = load_scenario(write(tmp_path, doc('[safety]\nfilter = "c3bf"\n')))
-    assert s.safety == SafetyConfig(filter="c3bf")
+    assert s.safety == SafetyConfig(filter="c3bf", kappa=2.5)
+    s = load_scenario(write(tmp_path, doc('[safety]\nfilter = "none"\n')))
+    assert s.safety == SafetyConfig(filter="none")
+    built = Scenario(name="m", duration_s=1.0, vehicle=s.vehicle, vehicle_radius_m=0.2, trajectory=s.trajectory,
+                     initial_position_m=s.initial_position_m)
+    assert built.safety.filter == "c3bf"
+
+
+def test_shipped_scenarios_state_their_filter() -> None:
+    """The paper's comparisons (and tests) rely on each shipped file naming its filter, not on the default."""
+    from quadcbf.scenarios.loader import tomllib  # tomllib, or tomli on Python 3.10
+
+    for name, path in shipped_scenarios().items():
+        assert "filter" in tomllib.loads(path.read_text()).get("safety", {}), name
+
+
+def test_a_huge_cylinder_axis_is_normalised_without_overflow(tmp_path: Path) -> None:
+    path = write(tmp_path, doc(cyl_at("height = 2.0\naxis = [1e200, 1e200, 0]")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        (post,) = load_scenario(path).obstacles
+    np.testing.assert_allclose(post.axis, [math.sqrt(0.5), math.sqrt(0.5), 0.0])
+
+
+def test_a_directory_is_not_a_scenario_file(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match=re.escape(f"{tmp_path}: is a directory, not a scenario file")):
+        load_scenario(tmp_path)
+
+
+def test_shipped_scenarios_load_by_name_from_any_directory(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    s = load_scenario("sec6_two_spheres")
+    assert s.name == "sec6_two_spheres" and s.source == shipped_scenarios()["sec6_two_spheres"]
+    assert load_scenario("sec6_two_spheres.toml").name == "sec6_two_spheres"
+    with pytest.raises(ScenarioError, match="scenario file not found"):
+        load_scenario("no_such_scenario")
 
 
 def test_speed_timed_minsnap_and_hover(tmp_path: Path) -> None:

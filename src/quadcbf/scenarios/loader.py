@@ -9,6 +9,7 @@ check that the vehicle does not start inside an obstacle.
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,8 @@ from quadcbf.control.gains import ControllerGains
 from quadcbf.safety.config import FILTERS, SOLVERS, SafetyConfig
 from quadcbf.safety.geometry import surface_distance_m
 from quadcbf.safety.obstacles import Obstacle
+from quadcbf.scenarios import limits
+from quadcbf.scenarios.library import resolve_scenario
 from quadcbf.scenarios.model import Scenario
 from quadcbf.scenarios.validation import ScenarioError, Table, fmt, reraise_as
 from quadcbf.trajectories.base import Trajectory
@@ -51,11 +54,19 @@ CONTROLLER_KEYS = ("k_position", "k_velocity", "k_attitude", "k_angular_rate", "
 SAFETY_FIELDS = {"filter": "filter", "kappa": "kappa", "margin": "margin_m", "v_max": "v_max_m_s",
                  "offset_l": "offset_l_m", "solver": "solver"}
 MIN_WAYPOINT_SEPARATION_M = 1e-6
+COORDINATES = (-limits.MAX_COORDINATE_M, limits.MAX_COORDINATE_M)
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file; every problem is raised as a :class:`ScenarioError`."""
-    path = Path(path)
+    """Read and validate a scenario file, or a shipped scenario by name (``"sec6_two_spheres"``).
+
+    A bare name that is not a file in the working directory is looked up among the shipped scenarios
+    (``quadcbf scenarios`` lists them), so the same call works from any directory. Every problem is
+    raised as a :class:`ScenarioError`.
+    """
+    path = resolve_scenario(path)
+    if path.is_dir():
+        raise ScenarioError(path, "", "is a directory, not a scenario file")
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
@@ -84,6 +95,9 @@ def parse_scenario(data: dict[str, Any], source: Path | None = None) -> Scenario
 
     vehicle, vehicle_radius_m = _vehicle(root.table("vehicle"))
     physics_hz, control_hz = _sim(root.table("sim"))
+    too_big = limits.flight_size_problem(duration_s, control_hz, physics_hz)
+    if too_big:
+        raise root.error("duration", too_big)
     gains = _controller(root.table("controller"), vehicle)
     safety = _safety(root.table("safety"))
     obstacles = tuple(_obstacle(t) for t in root.tables("obstacles"))
@@ -92,12 +106,12 @@ def parse_scenario(data: dict[str, Any], source: Path | None = None) -> Scenario
     initial = root.table("initial")
     initial.check_keys(INITIAL_KEYS)
     if initial.has("position"):
-        position = np.array(initial.vector("position"))
+        position = np.array(initial.vector("position", within=COORDINATES, unit="m"))
     else:
         with reraise_as(source, "trajectory"):
             position = np.array(trajectory.sample(0.0).position, dtype=float).reshape(3)
     attitude = np.array(initial.vector("attitude_rpy_deg", [0.0, 0.0, 0.0]))
-    velocity = np.array(initial.vector("velocity", [0.0, 0.0, 0.0]))
+    velocity = np.array(_velocity(initial, "velocity", "initial speed"))
     _check_start(initial, position, obstacles, vehicle_radius_m, defaulted=not initial.has("position"))
 
     return Scenario(
@@ -136,8 +150,9 @@ def _vehicle(t: Table) -> tuple[Vehicle, float]:
 def _sim(t: Table) -> tuple[float, float]:
     """[sim]: physics and control rates; the physics rate must be an integer multiple of the control rate."""
     t.check_keys(SIM_KEYS)
-    physics_hz = t.number("physics_hz", 500.0, positive=True)
-    control_hz = t.number("control_hz", 500.0, positive=True)
+    rates = (limits.MIN_CONTROL_HZ, limits.MAX_PHYSICS_HZ)
+    physics_hz = t.number("physics_hz", 500.0, positive=True, within=rates, unit="Hz")
+    control_hz = t.number("control_hz", 500.0, positive=True, within=rates, unit="Hz")
     ratio = physics_hz / control_hz
     steps = round(ratio)
     if steps < 1 or abs(ratio - steps) > 1e-9 * ratio:
@@ -163,9 +178,9 @@ def _controller(t: Table, vehicle: Vehicle) -> ControllerGains:
 
 
 def _safety(t: Table) -> SafetyConfig:
-    """[safety]: filter choice and parameters; the filter defaults to "none" when not given."""
+    """[safety]: filter choice and parameters; the filter defaults to SafetyConfig's, "c3bf"."""
     t.check_keys(tuple(SAFETY_FIELDS))
-    kwargs: dict[str, Any] = {"filter": t.string("filter", "none", choices=FILTERS)}
+    kwargs: dict[str, Any] = {"filter": t.string("filter", SafetyConfig().filter, choices=FILTERS)}
     if t.has("solver"):
         kwargs["solver"] = t.string("solver", choices=SOLVERS)
     for key in ("kappa", "v_max", "offset_l"):
@@ -182,17 +197,36 @@ def _obstacle(t: Table) -> Obstacle:
     shape = t.string("shape", choices=tuple(OBSTACLE_KEYS))
     misplaced = {"height": "only a cylinder has a height", "axis": "only a cylinder has an axis"}
     t.check_keys(OBSTACLE_KEYS[shape], misplaced if shape == "sphere" else None)
-    center = t.vector("center")
-    radius = t.number("radius", positive=True)
-    velocity = t.vector("velocity", [0.0, 0.0, 0.0])
+    center = t.vector("center", within=COORDINATES, unit="m")
+    lengths = (0.0, limits.MAX_LENGTH_M)
+    radius = t.number("radius", positive=True, within=lengths, unit="m")
+    velocity = _velocity(t, "velocity", "obstacle speed")
     height, axis = float("inf"), [0.0, 0.0, 1.0]
     if shape == "cylinder":
-        height = t.number("height", float("inf"), positive=True, allow_inf=True)
-        axis = t.vector("axis", axis)
-        if np.linalg.norm(axis) < 1e-9:
-            raise t.error("axis", "must be a non-zero vector (it is normalised)")
+        height = t.number("height", float("inf"), positive=True, allow_inf=True, within=lengths, unit="m")
+        axis = _unit_axis(t)
     with reraise_as(t.source, t.prefix):
         return Obstacle(shape, center, radius, velocity, height, axis)
+
+
+def _unit_axis(t: Table) -> list[float]:
+    """A cylinder's axis, normalised without overflow (scaled by its largest component first)."""
+    axis = np.array(t.vector("axis", [0.0, 0.0, 1.0]))
+    scale = float(np.max(np.abs(axis)))
+    scaled = axis / scale if scale > 0 else axis
+    norm = float(np.linalg.norm(scaled))
+    if scale * norm < 1e-9:
+        raise t.error("axis", "must be a non-zero vector (it is normalised)")
+    return (scaled / norm).tolist()
+
+
+def _velocity(t: Table, name: str, what: str) -> list[float]:
+    """A velocity vector (default at rest) whose magnitude is at most limits.MAX_INITIAL_SPEED_M_S."""
+    velocity = t.vector(name, [0.0, 0.0, 0.0])
+    speed = math.hypot(*velocity)
+    if speed > limits.MAX_INITIAL_SPEED_M_S:
+        raise t.error(name, f"{what} {fmt(speed)} m/s is more than the {limits.MAX_INITIAL_SPEED_M_S:g} m/s allowed")
+    return velocity
 
 
 def _trajectory(t: Table, duration_s: float) -> Trajectory:
@@ -209,7 +243,7 @@ def _trajectory(t: Table, duration_s: float) -> Trajectory:
     if kind == "hover":
         from quadcbf.trajectories.hover import Hover
 
-        position = t.vector("position")
+        position = t.vector("position", within=COORDINATES, unit="m")
         yaw = np.deg2rad(t.number("yaw_deg", 0.0))
         with reraise_as(t.source, t.prefix):
             return Hover(position, duration_s, yaw_rad=float(yaw))
@@ -220,7 +254,7 @@ def _minsnap(t: Table) -> Trajectory:
     """Minimum-snap through >= 2 distinct waypoints, timed by exactly one of speed / durations."""
     from quadcbf.trajectories.minsnap import MinimumSnap
 
-    waypoints = t.vectors("waypoints")
+    waypoints = t.vectors("waypoints", within=COORDINATES, unit="m")
     if len(waypoints) < 2:
         raise t.error("waypoints", f"needs at least 2 waypoints, got {len(waypoints)}")
     points = np.array(waypoints)
@@ -238,9 +272,14 @@ def _minsnap(t: Table) -> Trajectory:
         raise t.error("", f"give exactly one of 'speed' or 'durations' ({which} given)")
     speed = durations = None
     if has_speed:
-        speed = t.number("speed", positive=True)
+        speed = t.number("speed", positive=True, within=(limits.MIN_SPEED_M_S, limits.MAX_SPEED_M_S), unit="m/s")
+        longest = int(np.argmax(gaps))
+        if gaps[longest] / speed > limits.MAX_SEGMENT_S:
+            raise t.error("speed", f"{fmt(speed)} m/s makes segment {longest} ({fmt(gaps[longest])} m) last "
+                                   f"{fmt(gaps[longest] / speed)} s, more than the {limits.MAX_SEGMENT_S:g} s allowed")
     else:
-        durations = t.numbers("durations", positive=True)
+        durations = t.numbers("durations", positive=True, within=(limits.MIN_SEGMENT_S, limits.MAX_SEGMENT_S),
+                              unit="s")
         if len(durations) != len(waypoints) - 1:
             raise t.error(
                 "durations",
@@ -258,6 +297,8 @@ def _csv(t: Table) -> Trajectory:
     path = Path(name).expanduser()
     if not path.is_absolute() and t.source is not None:
         path = t.source.parent / path
+    if path.is_dir():
+        raise t.error("file", f"is a directory, not a trajectory file: {path}")
     if not path.is_file():
         raise t.error("file", f"trajectory file not found: {path}")
     from quadcbf.trajectories.csv_file import CsvTrajectory

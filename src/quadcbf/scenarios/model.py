@@ -16,6 +16,8 @@ from quadcbf.vehicle import Vehicle
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
+    """Everything a flight needs, in SI units; built by the loader or directly (defaults as in the files)."""
+
     name: str
     duration_s: float
     vehicle: Vehicle
@@ -27,7 +29,7 @@ class Scenario:
     obstacles: tuple[Obstacle, ...] = ()
     physics_hz: float = 500.0
     control_hz: float = 500.0
-    safety: SafetyConfig = field(default_factory=lambda: SafetyConfig(filter="none"))
+    safety: SafetyConfig = field(default_factory=SafetyConfig)  # the c3bf filter at its defaults
     gains: ControllerGains = field(default_factory=ControllerGains)
     description: str = ""
     source: Path | None = None

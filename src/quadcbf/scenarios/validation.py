@@ -119,13 +119,15 @@ class Table:
         positive: bool = False,
         nonnegative: bool = False,
         allow_inf: bool = False,
+        within: tuple[float, float] | None = None,
+        unit: str = "",
     ) -> float:
-        """A finite float (``inf`` only if allowed), optionally > 0 or >= 0."""
+        """A finite float (``inf`` only if allowed), optionally > 0 or >= 0 and ``within`` [lo, hi]."""
         if name not in self.data and default is not _MISSING:
             return default
         return check_number(
             self._get(name, default), self.key(name), self.source,
-            positive=positive, nonnegative=nonnegative, allow_inf=allow_inf,
+            positive=positive, nonnegative=nonnegative, allow_inf=allow_inf, within=within, unit=unit,
         )
 
     def string(self, name: str, default: Any = _MISSING, *, choices: Sequence[str] | None = None) -> str:
@@ -145,26 +147,30 @@ class Table:
             raise self.error(name, f"expected true or false, got {describe(value)}")
         return value
 
-    def vector(self, name: str, default: Any = _MISSING, length: int = 3) -> list[float]:
-        """A list of ``length`` finite numbers."""
+    def vector(self, name: str, default: Any = _MISSING, length: int = 3, *,
+               within: tuple[float, float] | None = None, unit: str = "") -> list[float]:
+        """A list of ``length`` finite numbers, each optionally ``within`` [lo, hi]."""
         if name not in self.data and default is not _MISSING:
             return default
-        return check_vector(self._get(name, default), self.key(name), self.source, length)
+        return check_vector(self._get(name, default), self.key(name), self.source, length, within=within, unit=unit)
 
-    def vectors(self, name: str, length: int = 3) -> list[list[float]]:
+    def vectors(self, name: str, length: int = 3, *, within: tuple[float, float] | None = None,
+                unit: str = "") -> list[list[float]]:
         """A list of vectors (e.g. waypoints), each checked as by :meth:`vector`."""
         value = self._get(name, _MISSING)
         if not isinstance(value, list):
             raise self.error(name, f"expected an array of {length}-vectors, got {describe(value)}")
-        return [check_vector(v, f"{self.key(name)}[{i}]", self.source, length) for i, v in enumerate(value)]
+        return [check_vector(v, f"{self.key(name)}[{i}]", self.source, length, within=within, unit=unit)
+                for i, v in enumerate(value)]
 
-    def numbers(self, name: str, *, positive: bool = False) -> list[float]:
+    def numbers(self, name: str, *, positive: bool = False, within: tuple[float, float] | None = None,
+                unit: str = "") -> list[float]:
         """A list of finite numbers of any length (e.g. segment durations)."""
         value = self._get(name, _MISSING)
         if not isinstance(value, list):
             raise self.error(name, f"expected an array of numbers, got {describe(value)}")
         return [
-            check_number(v, f"{self.key(name)}[{i}]", self.source, positive=positive)
+            check_number(v, f"{self.key(name)}[{i}]", self.source, positive=positive, within=within, unit=unit)
             for i, v in enumerate(value)
         ]
 
@@ -197,8 +203,14 @@ def check_number(
     positive: bool = False,
     nonnegative: bool = False,
     allow_inf: bool = False,
+    within: tuple[float, float] | None = None,
+    unit: str = "",
 ) -> float:
-    """``value`` as a float, refusing booleans, non-numbers, NaN, infinities and out-of-range values."""
+    """``value`` as a float, refusing booleans, non-numbers, NaN, infinities and out-of-range values.
+
+    ``within`` = (lo, hi) is a physically sensible range (scenarios/limits.py); ``inf``, when allowed,
+    is exempt from its upper end.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(source, key, f"expected a number, got {describe(value)}")
     x = float(value)
@@ -210,13 +222,19 @@ def check_number(
         raise ScenarioError(source, key, f"must be > 0, got {fmt(x)}")
     if nonnegative and not x >= 0:
         raise ScenarioError(source, key, f"must be >= 0, got {fmt(x)}")
+    if within is not None and not math.isinf(x):
+        lo, hi = within
+        if not lo <= x <= hi:
+            units = f" {unit}" if unit else ""
+            raise ScenarioError(source, key, f"must be between {lo:g} and {hi:g}{units}, got {fmt(x)}")
     return x
 
 
-def check_vector(value: Any, key: str, source: Path | None, length: int = 3) -> list[float]:
-    """``value`` as a list of ``length`` finite floats."""
+def check_vector(value: Any, key: str, source: Path | None, length: int = 3, *,
+                 within: tuple[float, float] | None = None, unit: str = "") -> list[float]:
+    """``value`` as a list of ``length`` finite floats, each optionally ``within`` [lo, hi]."""
     if not isinstance(value, list):
         raise ScenarioError(source, key, f"expected an array of {length} numbers, got {describe(value)}")
     if len(value) != length:
         raise ScenarioError(source, key, f"expected {length} numbers, got {len(value)}")
-    return [check_number(v, f"{key}[{i}]", source) for i, v in enumerate(value)]
+    return [check_number(v, f"{key}[{i}]", source, within=within, unit=unit) for i, v in enumerate(value)]

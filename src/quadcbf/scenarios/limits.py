@@ -1,0 +1,50 @@
+"""Physically sensible ranges of scenario values (documented in docs/scenarios.md, "Ranges").
+
+Finite is not enough: a segment of 1e-300 s, a speed of 1e300 m/s or a flight of 1e12 s is a valid
+float that overflows the trajectory, the dynamics or the memory. Each bound is far outside what a
+multirotor mission needs and well inside what the numerics handle; the reasons are beside each one.
+"""
+
+from __future__ import annotations
+
+MAX_COORDINATE_M = 1e5
+"""|coordinate| of any position (waypoints, obstacle centres, start): 100 km covers any multirotor
+mission, and float64 still resolves 1e-11 m there."""
+MAX_LENGTH_M = 1e5
+"""Obstacle radius and finite height: the same 100 km scale."""
+MIN_SPEED_M_S, MAX_SPEED_M_S = 0.01, 100.0
+"""Average mission speed: 1 cm/s (slower is a hover) to 100 m/s (about the fastest racing quadrotors)."""
+MAX_INITIAL_SPEED_M_S = 100.0
+"""Initial vehicle speed, and the speed of a moving obstacle: the same 100 m/s."""
+MIN_SEGMENT_S, MAX_SEGMENT_S = 0.05, 1e4
+"""Minimum-snap segment durations: 50 ms (2.5 control ticks at the slowest control rate) to about
+2.8 h (beyond any multirotor's endurance; 1e300 s overflows the polynomial's powers of time)."""
+MIN_CONTROL_HZ = 50.0
+"""The SE(3) law runs the attitude loop too: the paper scenarios degrade below 25 Hz, lose the mission
+at 10 Hz and diverge at 5 Hz; 50 Hz keeps a factor 5 from the cliff."""
+MAX_PHYSICS_HZ = 1e5
+"""A 10 us physics step is far finer than the rotor and attitude time constants need."""
+MAX_CONTROL_TICKS = 1_000_000
+"""Logged control ticks, duration * control_hz + 1: the log holds about 0.6 kB per tick, so this caps
+it near 0.6 GB (33 min at the default 500 Hz)."""
+MAX_PHYSICS_STEPS = 100_000_000
+"""Physics steps, duration * physics_hz: about a minute or two of compiled RK4."""
+
+
+def control_ticks(duration_s: float, control_hz: float) -> int:
+    """Number of logged control ticks of a flight (t = 0 included)."""
+    return int(round(duration_s * control_hz)) + 1
+
+
+def flight_size_problem(duration_s: float, control_hz: float, physics_hz: float) -> str | None:
+    """Why a flight of this length at these rates is too big to run, or None if it fits."""
+    ticks = duration_s * control_hz + 1
+    if ticks > MAX_CONTROL_TICKS:
+        return (f"{duration_s:.3g} s at sim.control_hz = {control_hz:.3g} Hz is {ticks:.3g} control ticks, more "
+                f"than the {MAX_CONTROL_TICKS:,} a flight log may hold (about 0.6 kB each); shorten the flight "
+                f"or lower sim.control_hz")
+    steps = duration_s * physics_hz
+    if steps > MAX_PHYSICS_STEPS:
+        return (f"{duration_s:.3g} s at sim.physics_hz = {physics_hz:.3g} Hz is {steps:.3g} physics steps, more "
+                f"than the {MAX_PHYSICS_STEPS:,} allowed; shorten the flight or lower sim.physics_hz")
+    return None
