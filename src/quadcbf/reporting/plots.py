@@ -16,7 +16,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from PIL import Image
 
-from quadcbf.reporting.files import atomic_path
+from quadcbf.atomic_files import atomic_path
 from quadcbf.reporting.scene import (
     FLOWN_STYLE,
     OBSTACLE_COLOR,
@@ -144,27 +144,35 @@ def figure_tracking_error(s: FlightSeries) -> Figure:
 
 
 def figure_velocity(s: FlightSeries) -> Figure:
-    """Speed of the nominal and of the commanded (safe) velocity, the actual speed, and (filtered) their gap.
+    """Speed of the nominal and of the commanded (safe) velocity, the actual speed, and the filter's correction.
 
-    Without a filter the command is the nominal velocity, so the correction panel would be a flat zero
-    and is left out.
+    The correction panel shows what the filter changed, at its level: |v_cmd - v_nom| for a velocity-level
+    filter, the rotor-thrust change |f_cmd - f_nom| for a rotor-level one (whose v_cmd is v_nom). Without a
+    filter it would be a flat zero and is left out.
     """
-    filtered = s.filter != "none"
-    fig, axes = new_figure((6.4, 5.0), rows=2) if filtered else new_figure()
+    level = s.filter_level
+    fig, axes = new_figure((6.4, 5.0), rows=2) if level else new_figure()
     top, t = axes[0], s.time_s
     top.plot(t, s.speed_nominal_m_s, color="0.4", linestyle="--", linewidth=1.3, label="|v_nom| nominal")
-    cmd_label = "|v_cmd| commanded (safe)" if filtered else "|v_cmd| commanded (= nominal, no filter)"
+    cmd_label = {"velocity": "|v_cmd| commanded (safe)",
+                 "rotor": "|v_cmd| commanded (= nominal: the filter corrects thrusts)",
+                 None: "|v_cmd| commanded (= nominal, no filter)"}[level]
     top.plot(t, s.speed_command_m_s, color="tab:orange", linewidth=1.3, label=cmd_label)
     top.plot(t, s.speed_m_s, color="tab:blue", linewidth=1.0, label="|v| actual")
     top.set_ylabel("speed (m/s)")
     top.set_title(f"{s.title}: velocity", fontsize=11, y=1.0)
     top.legend(loc="best", **LEGEND)
     axes[-1].set_xlabel("time (s)")
-    if filtered:
+    if level:
         bottom = axes[1]
-        bottom.plot(t, s.correction_m_s, color="tab:purple", linewidth=1.1, label="|v_cmd - v_nom| correction")
+        if level == "rotor":
+            bottom.plot(t, s.thrust_correction_n, color="tab:purple", linewidth=1.1,
+                        label="|f_cmd - f_nom| rotor-thrust correction")
+            bottom.set_ylabel("correction (N)")
+        else:
+            bottom.plot(t, s.correction_m_s, color="tab:purple", linewidth=1.1, label="|v_cmd - v_nom| correction")
+            bottom.set_ylabel("correction (m/s)")
         bottom.set_ylim(bottom=0.0)
-        bottom.set_ylabel("correction (m/s)")
         bottom.legend(loc="best", **LEGEND)
         top.tick_params(labelbottom=False)
     return fig
@@ -202,7 +210,7 @@ def figure_distance(s: FlightSeries) -> Figure:
     top.legend(loc="best", **LEGEND)
     bottom.plot(t, s.clearance_m, color="tab:green", linewidth=1.4, label="clearance (vehicle sphere to surface)")
     bottom.axhline(0.0, color="darkred", linewidth=1.0)
-    if s.filter != "none" and s.margin_m > 0:
+    if s.filter_level and s.margin_m > 0:
         bottom.axhline(s.margin_m, color="0.5", linestyle=":", linewidth=1.0,
                        label=f"filter margin {s.margin_m:.2f} m")
     shade_collisions(bottom, t, s.collision, label=None)

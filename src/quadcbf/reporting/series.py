@@ -14,7 +14,7 @@ from quadcbf.control.geometric import REF_POS, REF_YAW
 from quadcbf.math3d import rotation_to_rpy
 from quadcbf.safety.obstacles import Obstacle, unpack
 from quadcbf.simulation.log import FlightLog
-from quadcbf.simulation.metrics import clearance_table
+from quadcbf.simulation.metrics import clearance_table, filter_level
 
 MAX_POINTS = 2000
 
@@ -45,6 +45,7 @@ class FlightSeries:
     speed_nominal_m_s: np.ndarray   # (k,) |v_nom|
     speed_command_m_s: np.ndarray   # (k,) |v_cmd| (the safe velocity when filtered)
     correction_m_s: np.ndarray      # (k,) |v_cmd - v_nom|
+    thrust_correction_n: np.ndarray  # (k,) |f_cmd - f_nom| over the four rotors (NaN if not logged)
     rpy_deg: np.ndarray             # (k, 3) roll, pitch, unwrapped yaw
     yaw_reference_deg: np.ndarray   # (k,)
     nearest_center_m: np.ndarray    # (k,) centre distance to the obstacle of least clearance
@@ -55,6 +56,7 @@ class FlightSeries:
     margin_m: float
     t_start_s: float
     t_end_s: float
+    filter_level: str | None = None  # "velocity", "rotor", or None without a filter
 
     @property
     def title(self) -> str:
@@ -95,6 +97,9 @@ def flight_series(log: FlightLog, max_points: int = MAX_POINTS) -> FlightSeries:
     reference = log.reference[:, REF_POS:REF_POS + 3]
     v_nom, v_cmd = log.v_nominal, log.v_commanded
     idx = sample_index(len(log.time_s), max_points)
+    f_nom = log.thrusts_nominal
+    thrust_correction = (np.linalg.norm(log.thrusts - f_nom, axis=1) if f_nom is not None
+                         else np.full(len(log.time_s), np.nan))
     yaw_ref = np.degrees(np.unwrap(log.reference[:, REF_YAW]))
     return FlightSeries(
         scenario=str(log.meta.get("scenario", "?")), filter=str(log.meta.get("filter", "?")),
@@ -104,10 +109,11 @@ def flight_series(log: FlightLog, max_points: int = MAX_POINTS) -> FlightSeries:
         speed_nominal_m_s=np.linalg.norm(v_nom, axis=1)[idx],
         speed_command_m_s=np.linalg.norm(v_cmd, axis=1)[idx],
         correction_m_s=np.linalg.norm(v_cmd - v_nom, axis=1)[idx],
+        thrust_correction_n=thrust_correction[idx],
         rpy_deg=_attitude_deg(log)[idx], yaw_reference_deg=yaw_ref[idx],
         nearest_center_m=center[idx], nearest_safe_radius_m=safe[idx],
         clearance_m=np.minimum.reduceat(clearance, idx) if len(obstacles) else clearance[idx],
         obstacles=tuple(obstacles), vehicle_radius_m=float(log.meta["vehicle_radius_m"]),
         margin_m=float(log.meta.get("margin_m", 0.0)),
-        t_start_s=float(log.time_s[0]), t_end_s=float(log.time_s[-1]),
+        t_start_s=float(log.time_s[0]), t_end_s=float(log.time_s[-1]), filter_level=filter_level(log.meta),
     )

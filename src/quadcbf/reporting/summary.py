@@ -16,6 +16,20 @@ def _plural(n: int, word: str) -> str:
     return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
+def _collides_in_none(flights: Sequence[dict]) -> str:
+    """'does not collide in the one scenario' / 'collides in none of the 3 scenarios'."""
+    if len(flights) == 1:
+        return "does not collide in the one scenario"
+    return f"collides in none of the {_plural(len(flights), 'scenario')}"
+
+
+def _collides_in(hits: Sequence[dict], flights: Sequence[dict]) -> str:
+    """'collides in the one scenario' / 'collides in 2 of 5 scenarios'."""
+    if len(flights) == 1:
+        return "collides in the one scenario"
+    return f"collides in {len(hits)} of {_plural(len(flights), 'scenario')}"
+
+
 def _names(flights: Sequence[dict]) -> str:
     return ", ".join(str(m["scenario"]) for m in flights)
 
@@ -33,9 +47,8 @@ def _by_filter(metrics_list: Sequence[dict], name: str) -> list[dict]:
 def baseline_sentence(flights: Sequence[dict]) -> str:
     hits = [m for m in flights if m.get("collision")]
     if not hits:
-        return f"Without a filter the vehicle collides in none of the {_plural(len(flights), 'scenario')}."
-    return (f"Without a filter the vehicle collides in {len(hits)} of {_plural(len(flights), 'scenario')} "
-            f"({_names(hits)}).")
+        return f"Without a filter the vehicle {_collides_in_none(flights)}."
+    return f"Without a filter the vehicle {_collides_in(hits, flights)} ({_names(hits)})."
 
 
 def _clearance_range(flights: Sequence[dict]) -> str:
@@ -53,15 +66,14 @@ def _clearance_range(flights: Sequence[dict]) -> str:
 def safety_sentence(name: str, flights: Sequence[dict]) -> str:
     hits = [m for m in flights if m.get("collision")]
     safe = [m for m in flights if not m.get("collision")]
-    total = _plural(len(flights), "scenario")
     if not hits:
         clearance = _clearance_range(flights)
-        tail = f"; {clearance}, positive in every one" if clearance else ""
-        return f"With {name} the vehicle collides in none of the {total}{tail}."
+        tail = f"; {clearance}" + (", positive in every one" if len(flights) > 1 else ", positive") if clearance else ""
+        return f"With {name} the vehicle {_collides_in_none(flights)}{tail}."
     details = "; ".join(
         f"{m['scenario']}: first contact at {m['first_collision_time_s']:.2f} s, "
         f"clearance down to {m['min_clearance_m']:.3f} m" for m in hits)
-    text = f"With {name} the vehicle still collides in {len(hits)} of {total} ({details})"
+    text = f"With {name} the vehicle still {_collides_in(hits, flights)} ({details})"
     if safe and _clearance_range(safe):
         text += f"; in the other {_plural(len(safe), 'scenario')} {_clearance_range(safe)}"
     return text + "."
@@ -82,9 +94,18 @@ def cost_sentence(name: str, flights: Sequence[dict], baseline: Sequence[dict]) 
     if baseline:
         text += f" against {median(m['mae_m'] for m in baseline):.3f} m without a filter"
     active = median(m.get("filter_active_fraction", 0.0) for m in flights)
-    correction = max(m.get("max_velocity_correction_m_s", 0.0) for m in flights)
-    return (text + f"; the filter changed the command on a median {100 * active:.0f}% of steps, "
-            f"by at most {correction:.2f} m/s.")
+    return text + f"; the filter changed the command on a median {100 * active:.0f}% of steps{_largest(flights)}."
+
+
+def _largest(flights: Sequence[dict]) -> str:
+    """The largest correction at the level the filter works on: velocity (m/s) or rotor thrusts (N)."""
+    velocity = [m["max_velocity_correction_m_s"] for m in flights if m.get("max_velocity_correction_m_s") is not None]
+    thrust = [m["max_thrust_correction_n"] for m in flights if m.get("max_thrust_correction_n") is not None]
+    if velocity:
+        return f", by at most {max(velocity):.2f} m/s of commanded velocity"
+    if thrust:
+        return f", by at most {max(thrust):.2f} N of rotor thrust (norm over the four rotors)"
+    return ""
 
 
 def timing_sentence(name: str, flights: Sequence[dict]) -> str:

@@ -3,21 +3,22 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from numba import njit
 
+from quadcbf.atomic_files import atomic_path, write_json_atomic  # noqa: F401 (paper.py imports it here)
+
 # Columns of FlightLog.command.
 CMD_ROTOR_SPEEDS, CMD_THRUSTS, CMD_COLLECTIVE, CMD_MOMENTS, CMD_V_NOM, CMD_V_CMD, CMD_SLACK = 0, 4, 8, 9, 12, 15, 18
-CMD_WIDTH = 19
+CMD_THRUSTS_NOM = 19
+CMD_WIDTH = 23
 
 
 @njit(cache=True)
-def write_command(row, rotor_cmd, thrusts, f, M, v_nom, v_cmd, slack):
+def write_command(row, rotor_cmd, thrusts, f, M, v_nom, v_cmd, slack, thrusts_nom):
     """Fill one FlightLog.command row (used by both flight loops)."""
     row[CMD_ROTOR_SPEEDS:CMD_ROTOR_SPEEDS + 4] = rotor_cmd
     row[CMD_THRUSTS:CMD_THRUSTS + 4] = thrusts
@@ -26,6 +27,7 @@ def write_command(row, rotor_cmd, thrusts, f, M, v_nom, v_cmd, slack):
     row[CMD_V_NOM:CMD_V_NOM + 3] = v_nom
     row[CMD_V_CMD:CMD_V_CMD + 3] = v_cmd
     row[CMD_SLACK] = slack
+    row[CMD_THRUSTS_NOM:CMD_THRUSTS_NOM + 4] = thrusts_nom
 
 
 @dataclass(eq=False)
@@ -33,8 +35,9 @@ class FlightLog:
     """Signals sampled at every control tick t_k (state before the command of that tick).
 
     time_s (n,); state (n, 22) (see dynamics/state.py); reference (n, 18) (control/geometric.py);
-    command (n, CMD_WIDTH): rotor speed command (rad/s), rotor thrusts (N), collective (N),
-    moments (N m), nominal and commanded velocity (m/s), QP slack; barrier (n, m) h per obstacle;
+    command (n, CMD_WIDTH): rotor speed command (rad/s), rotor thrusts applied (N), collective (N),
+    moments (N m), nominal and commanded velocity (m/s), QP slack, and the nominal controller's rotor
+    thrusts (N) before a rotor-level filter (equal to the applied ones otherwise); barrier (n, m) h per obstacle;
     active (n, m) rows active at the solution; flags (n, 4) changed/infeasible/tie-break/inside;
     filter_time_us (n,) wall time of each filter call. ``meta`` holds names and settings.
     """
@@ -70,21 +73,26 @@ class FlightLog:
     def v_commanded(self) -> np.ndarray:
         return self.command[:, CMD_V_CMD:CMD_V_CMD + 3]
 
+    @property
+    def thrusts(self) -> np.ndarray:
+        """Rotor thrusts applied (N), (n, 4)."""
+        return self.command[:, CMD_THRUSTS:CMD_THRUSTS + 4]
+
+    @property
+    def thrusts_nominal(self) -> np.ndarray | None:
+        """The nominal controller's rotor thrusts (N), (n, 4); None for a log saved before they were logged."""
+        if self.command.shape[1] < CMD_THRUSTS_NOM + 4:
+            return None
+        return self.command[:, CMD_THRUSTS_NOM:CMD_THRUSTS_NOM + 4]
+
     def save(self, path: str | Path) -> Path:
         """Write atomically (temporary file, then rename), so a crash never leaves half a file."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {name: getattr(self, name) for name in
                   ("time_s", "state", "reference", "command", "barrier", "active", "flags",
                    "filter_time_us", "obstacles")}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, meta=np.array(json.dumps(self.meta)), **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, meta=np.array(json.dumps(self.meta, allow_nan=False)), **arrays)
         return path
 
     @classmethod
@@ -93,17 +101,3 @@ class FlightLog:
             fields = {k: data[k] for k in data.files if k != "meta"}
             return cls(meta=json.loads(str(data["meta"])), **fields)
 
-
-def write_json_atomic(path: str | Path, payload) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(payload, fh, indent=2)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path

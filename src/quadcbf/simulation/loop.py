@@ -3,6 +3,9 @@
 One function, compiled with numba, runs a whole flight with the built-in controller, filters
 and the active-set QP solver; it writes every logged signal into preallocated arrays. The
 control command is held (zero-order hold) over ``substeps`` physics steps.
+
+After every tick the new state is checked (``state_is_sane``): a non-finite or diverged state stops
+the flight at once, so a broken flight ends in a clear error, never in NaN metrics.
 """
 
 from __future__ import annotations
@@ -18,11 +21,34 @@ from quadcbf.safety.kernel import rotor_filter, velocity_filter
 from quadcbf.simulation.clock import cycles
 from quadcbf.simulation.log import write_command
 
+MAX_SPEED_M_S = 1e3
+"""A speed no multirotor reaches (Mach 3): above it the integration has diverged."""
+MAX_BODY_RATE_RAD_S = 1e4
+"""About 1600 rev/s, some 300 times a racing quadrotor's flip rate."""
+
+
+@njit(cache=True)
+def state_is_sane(x) -> bool:
+    """Every entry finite, speed <= MAX_SPEED_M_S and body rate <= MAX_BODY_RATE_RAD_S."""
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+    speed2 = x[3] * x[3] + x[4] * x[4] + x[5] * x[5]
+    rate2 = x[15] * x[15] + x[16] * x[16] + x[17] * x[17]
+    return speed2 <= MAX_SPEED_M_S * MAX_SPEED_M_S and rate2 <= MAX_BODY_RATE_RAD_S * MAX_BODY_RATE_RAD_S
+
 
 @njit(cache=True)
 def fly(x0, ref_table, dt_control, substeps, veh, gains, obstacles, fp,
         state_log, command_log, barrier_log, active_log, flags_log, cycles_log):
-    """Fly len(ref_table) control ticks from state x0; returns the final state."""
+    """Fly len(ref_table) control ticks from state x0.
+
+    Returns (diverged tick, cycles, final state): the first tick after whose physics the state was not
+    sane (-1 if none; the flight stops there, its log filled up to that tick), the cycle-counter ticks
+    spent in the loop itself (the flight's own time, without numba's dispatch or cache load), and the
+    state the loop ended with.
+    """
+    start = cycles()
     x = x0.copy()
     dt_phys = dt_control / substeps
     kv_over_m = gains[1] / veh.mass_kg
@@ -39,6 +65,7 @@ def fly(x0, ref_table, dt_control, substeps, veh, gains, obstacles, fp,
                                            barrier_log[k], active_log[k], flags_log[k])
             cycles_log[k] = cycles() - c0
         rotor_cmd, thrusts, f, M = control_step(x, ref, v_cmd, gains, veh)
+        thrusts_nom = thrusts  # rebound (not mutated) by a rotor-level filter
         if fp.kind == KIND_C3BF_ROTOR:
             c0 = cycles()
             thrusts, slack = rotor_filter(x, t, thrusts, obstacles, fp, veh,
@@ -48,7 +75,9 @@ def fly(x0, ref_table, dt_control, substeps, veh, gains, obstacles, fp,
             wrench = np.ascontiguousarray(veh.allocation) @ thrusts
             f = wrench[0]
             M = wrench[1:4].copy()
-        write_command(command_log[k], rotor_cmd, thrusts, f, M, v_nom, v_cmd, slack)
+        write_command(command_log[k], rotor_cmd, thrusts, f, M, v_nom, v_cmd, slack, thrusts_nom)
         for _ in range(substeps):
             x = rk4_step(x, rotor_cmd, dt_phys, veh)
-    return x
+        if not state_is_sane(x):
+            return k, cycles() - start, x
+    return -1, cycles() - start, x

@@ -1,4 +1,18 @@
-"""Metrics of one flight, computed from its log only. The key names are a contract."""
+"""Metrics of one flight, computed from its log only. The key names are a contract (README, issue 2).
+
+Distances, for the obstacle whose clearance came lowest:
+
+- ``min_clearance_m``: the smallest gap between the vehicle's bounding sphere and the obstacle's surface;
+  negative means contact, and ``collision`` is exactly ``min_clearance_m < 0``.
+- ``min_center_distance_m`` against ``safe_radius_m`` (obstacle radius + vehicle radius), the seed's
+  Table V: the distance to a sphere's centre, or beside a cylinder to its axis. Beyond a finite
+  cylinder's end face the axis distance says nothing about contact (0.5 m above the top it can be 0),
+  so there it is ``safe_radius_m + clearance``. Either way ``min_center_distance_m < safe_radius_m``
+  exactly when there is a collision, for every shape.
+
+A log with non-finite states (a diverged flight) has no honest metrics: ``flight_metrics`` raises
+ValueError instead of returning NaN, and a NaN can never read as "no collision".
+"""
 
 from __future__ import annotations
 
@@ -7,12 +21,24 @@ import numpy as np
 from quadcbf.math3d import tilt_angle
 from quadcbf.safety.geometry import center_distance_m, surface_distance_m
 from quadcbf.safety.kernel import FLAG_CHANGED, FLAG_INFEASIBLE, FLAG_INSIDE, FLAG_TIE_BREAK
-from quadcbf.safety.obstacles import unpack
+from quadcbf.safety.obstacles import Obstacle, unpack
 from quadcbf.simulation.log import FlightLog
 
 
+def beyond_end_face(points_m: np.ndarray, obstacle: Obstacle, times_s: np.ndarray) -> np.ndarray:
+    """Per point: is it past a finite cylinder's end planes (where the axis distance is not the gap)?"""
+    if obstacle.shape != "cylinder" or not np.isfinite(obstacle.height_m):
+        return np.zeros(len(points_m), dtype=bool)
+    axial = (points_m - obstacle.center_at(times_s)) @ obstacle.axis
+    return np.abs(axial) > 0.5 * obstacle.height_m
+
+
 def clearance_table(log: FlightLog) -> tuple[np.ndarray, np.ndarray]:
-    """(clearance (n, m) between the vehicle's bounding sphere and each surface, centre distance (n, m))."""
+    """(clearance (n, m) between the vehicle's bounding sphere and each surface, centre distance (n, m)).
+
+    The centre distance is the Table V measure of the module docstring: centre or axis distance, and
+    safe radius + clearance beyond a finite cylinder's end face.
+    """
     obstacles = unpack(log.obstacles) if len(log.obstacles) else []
     n = len(log.time_s)
     radius = log.meta["vehicle_radius_m"]
@@ -21,7 +47,25 @@ def clearance_table(log: FlightLog) -> tuple[np.ndarray, np.ndarray]:
     for j, ob in enumerate(obstacles):
         clearance[:, j] = surface_distance_m(log.position, ob, log.time_s) - radius
         center[:, j] = center_distance_m(log.position, ob, log.time_s)
+        beyond = beyond_end_face(log.position, ob, log.time_s)
+        center[beyond, j] = ob.radius_m + radius + clearance[beyond, j]
     return clearance, center
+
+
+def filter_level(meta: dict) -> str | None:
+    """"velocity" or "rotor" for a filtered flight, None without a filter (inferred for older logs)."""
+    if "filter_level" in meta:
+        return meta["filter_level"]
+    name = meta["filter"]
+    return None if name == "none" else "rotor" if name == "c3bf-rotor" else "velocity"
+
+
+def _check_finite(log: FlightLog) -> None:
+    bad = ~np.all(np.isfinite(log.state), axis=1) | ~np.all(np.isfinite(log.reference[:, 0:3]), axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(f"flight log of {log.meta.get('scenario', '?')!r} has non-finite values from t = "
+                         f"{log.time_s[k]:.3f} s (tick {k}); a diverged flight has no metrics")
 
 
 def _stats_us(values: np.ndarray) -> dict | None:
@@ -32,6 +76,8 @@ def _stats_us(values: np.ndarray) -> dict | None:
 
 
 def flight_metrics(log: FlightLog) -> dict:
+    """The metrics of one flight (module docstring); ValueError for a log with non-finite values."""
+    _check_finite(log)
     meta = log.meta
     err = log.position - log.reference[:, 0:3]
     err_norm = np.linalg.norm(err, axis=1)
@@ -47,6 +93,8 @@ def flight_metrics(log: FlightLog) -> dict:
         "max_speed_m_s": float(np.max(np.linalg.norm(log.velocity, axis=1))),
     }
     clearance, center = clearance_table(log)
+    if not np.all(np.isfinite(clearance)):
+        raise ValueError(f"flight log of {meta['scenario']!r} gives non-finite clearances")
     if clearance.shape[1]:
         j = int(np.argmin(clearance.min(axis=0)))
         obstacle_radius = unpack(log.obstacles)[j].radius_m
@@ -62,16 +110,47 @@ def flight_metrics(log: FlightLog) -> dict:
     else:
         metrics.update({"min_center_distance_m": None, "safe_radius_m": None, "closest_obstacle": None,
                         "min_clearance_m": None, "collision": False, "first_collision_time_s": None})
-    filtered = meta["filter"] != "none"
-    correction = np.linalg.norm(log.v_commanded - log.v_nominal, axis=1)
+    level = filter_level(meta)
+    filtered = level is not None
     metrics.update({
+        "filter_level": level,
         "filter_time_us": _stats_us(log.filter_time_us) if filtered else None,
         "filter_active_fraction": float(np.mean(log.flags[:, FLAG_CHANGED])) if filtered else 0.0,
         "infeasible_steps": int(np.sum(log.flags[:, FLAG_INFEASIBLE])),
         "tie_break_steps": int(np.sum(log.flags[:, FLAG_TIE_BREAK])),
         "inside_safe_radius_steps": int(np.sum(log.flags[:, FLAG_INSIDE])),
-        "max_velocity_correction_m_s": float(correction.max()),
-        "wall_time_s": float(meta["wall_time_s"]),
-        "real_time_factor": float(meta["duration_s"] / max(meta["wall_time_s"], 1e-12)),
+        **corrections(log, level),
+        **timing(meta),
     })
     return metrics
+
+
+def corrections(log: FlightLog, level: str | None) -> dict:
+    """The largest change the filter made to the command, at the level it works on (null at the other).
+
+    max_velocity_correction_m_s: max over ticks of |v_cmd - v_nom| (velocity-level filters; 0 without a
+    filter; null for a rotor-level filter, whose v_cmd is v_nom). max_thrust_correction_n: max over ticks
+    of the Euclidean norm over the four rotors of f_cmd - f_nom (rotor-level filters; 0 without a filter;
+    null for a velocity-level filter, and for a log that did not record the nominal thrusts).
+    """
+    velocity = thrust = 0.0
+    if level == "rotor":
+        velocity = None
+        nominal = log.thrusts_nominal
+        thrust = None if nominal is None else float(np.linalg.norm(log.thrusts - nominal, axis=1).max())
+    elif level == "velocity":
+        velocity, thrust = float(np.linalg.norm(log.v_commanded - log.v_nominal, axis=1).max()), None
+    return {"max_velocity_correction_m_s": velocity, "max_thrust_correction_n": thrust}
+
+
+def timing(meta: dict) -> dict:
+    """Wall time of the loop call, time in the flight loop itself, and the real-time factor of the latter.
+
+    wall_time_s includes the one-off cost of the first flight in a process (numba's dispatch and cache
+    load, or compilation); loop_time_s is the flight loop alone (runner.simulate says how it is timed),
+    and real_time_factor = duration_s / loop_time_s.
+    """
+    wall = float(meta["wall_time_s"])
+    loop = float(meta.get("loop_time_s", wall))
+    return {"wall_time_s": wall, "loop_time_s": loop,
+            "real_time_factor": float(meta["duration_s"] / max(loop, 1e-12))}
