@@ -3,18 +3,28 @@
 from __future__ import annotations
 
 import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
+from helpers import axes_pixels, recording_axes_boxes, shows_data
 from quadcbf.cli import main
+from quadcbf.scenarios import limits
 from quadcbf.scenarios.library import PAPER_SCENARIOS
+
+README = Path(__file__).resolve().parents[1] / "README.md"
 
 PLOTS = ("trajectory_3d.png", "top_down.png", "tracking_error.png", "velocity.png", "distance.png", "attitude.png")
 METRIC_KEYS = {"scenario", "filter", "duration_s", "rmse_m", "mae_m", "min_center_distance_m", "safe_radius_m",
                "min_clearance_m", "collision", "first_collision_time_s", "final_position_error_m", "max_tilt_deg",
                "max_speed_m_s", "filter_time_us", "filter_active_fraction", "infeasible_steps",
-               "max_velocity_correction_m_s"}
+               "max_velocity_correction_m_s", "max_thrust_correction_n", "wall_time_s", "loop_time_s",
+               "real_time_factor"}
 
 
 def test_run_json_prints_the_metrics_contract_and_writes_the_flight(tmp_path):
@@ -45,34 +55,125 @@ def test_bad_scenario_is_a_clear_error_without_traceback(tmp_path):
     assert "Traceback" not in result.output
     missing = CliRunner().invoke(main, ["run", str(tmp_path / "nope.toml")])
     assert missing.exit_code == 2 and "not found" in missing.output
+    folder = CliRunner().invoke(main, ["run", str(tmp_path)])
+    assert folder.exit_code == 2 and "is a directory, not a scenario file" in folder.output
+
+
+def test_a_diverging_flight_is_an_error_with_exit_1(tmp_path, monkeypatch):
+    """1 Hz physics and control (allowed here by lowering the loader's floor) really diverge: exit 1, no NaN."""
+    monkeypatch.setattr(limits, "MIN_CONTROL_HZ", 0.5)
+    path = tmp_path / "slow.toml"
+    path.write_text('name = "slow"\nduration = 10.0\n[sim]\nphysics_hz = 1\ncontrol_hz = 1\n[trajectory]\n'
+                    'kind = "minsnap"\nwaypoints = [[0, 0, 1], [4, 0, 1]]\nspeed = 1.0\n')
+    result = CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path / "out"), "--json"])
+    assert result.exit_code == 1, result.output
+    assert re.search(r"^error: .*slow\.toml: the flight diverged at t = \d", result.stderr)
+    assert "Traceback" not in result.output and "NaN" not in result.output
+    assert not (tmp_path / "out" / "metrics.json").exists()
+
+
+@pytest.fixture
+def no_flying(monkeypatch):
+    """Make any flight an error, to prove a command stopped before flying."""
+    import quadcbf.paper
+    import quadcbf.simulation.runner
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("flew although the output directory is unusable")
+
+    monkeypatch.setattr(quadcbf.simulation.runner, "simulate", refuse)
+    monkeypatch.setattr(quadcbf.paper, "run_paper", refuse)
+
+
+@pytest.mark.parametrize("command", [["run", "sec6_two_spheres"], ["animate", "sec6_two_spheres"], ["paper"]])
+def test_unusable_out_is_reported_before_flying(tmp_path, no_flying, command):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    result = CliRunner().invoke(main, [*command, "--out", str(blocker / "sub")])
+    assert result.exit_code == 2, result.output
+    assert result.stderr.startswith(f"error: --out: cannot write to {blocker / 'sub'}: Not a directory")
+    assert "Traceback" not in result.output
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes to read-only directories")
+def test_read_only_out_is_reported_before_flying(tmp_path, no_flying):
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o500)
+    result = CliRunner().invoke(main, ["run", "sec6_two_spheres", "--out", str(locked)])
+    assert result.exit_code == 2 and "error: --out: cannot write to" in result.stderr
+
+
+def test_paper_filters_option(tmp_path, monkeypatch):
+    import quadcbf.paper
+
+    flown = []
+    monkeypatch.setattr(quadcbf.paper, "run_paper", lambda out, names, **kw: flown.append(names) or [])
+    empty = CliRunner().invoke(main, ["paper", "--out", str(tmp_path), "--filters", " , "])
+    assert empty.exit_code == 2 and "error: --filters: no filter given; choose from none, c3bf" in empty.stderr
+    unknown = CliRunner().invoke(main, ["paper", "--out", str(tmp_path), "--filters", "c3bf,cbf"])
+    assert unknown.exit_code == 2 and "unknown filter(s) cbf;" in unknown.stderr
+    twice = CliRunner().invoke(main, ["paper", "--out", str(tmp_path), "--filters", "c3bf,none,c3bf"])
+    assert twice.exit_code == 0, twice.output
+    assert flown == [["c3bf", "none"]]
+
+
+def test_every_option_has_help_text():
+    for name, command in main.commands.items():
+        for param in command.params:
+            if param.param_type_name == "option":
+                assert param.help, f"{name} {param.opts}"
+
+
+def test_readme_python_example_runs_from_another_directory(tmp_path):
+    code = re.search(r"From Python:\n\n```python\n(.*?)```", README.read_text(), re.S).group(1)
+    result = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert float(result.stdout.strip()) > 0.0       # the C3BF's clearance on sec6_two_spheres
+    assert (tmp_path / "flight.npz").is_file()
 
 
 @pytest.fixture(scope="module")
-def paper_dir(tmp_path_factory):
+def paper_run(tmp_path_factory):
+    """One `quadcbf paper` run, with the axes boxes of every plot recorded as it drew them."""
     out = tmp_path_factory.mktemp("paper")
-    result = CliRunner().invoke(main, ["paper", "--out", str(out)])
+    with recording_axes_boxes() as boxes:
+        result = CliRunner().invoke(main, ["paper", "--out", str(out)])
     assert result.exit_code == 0, result.output
-    return out, result.output, result.stderr
+    return out, result.output, result.stderr, boxes
+
+
+@pytest.fixture(scope="module")
+def paper_dir(paper_run):
+    return paper_run[:3]
 
 
 def test_paper_progress_bar_counts_every_flight(paper_dir):
     _, _, stderr = paper_dir
     total = 2 * len(PAPER_SCENARIOS)
-    counts = [f"{n}/{total}" for n in range(total + 1)]
-    assert all(c in stderr for c in counts), stderr[-500:]
+    shown = {int(n) for n in re.findall(rf"(?<!\d)(\d+)/{total}(?!\d)", stderr)}
+    assert shown == set(range(total + 1)), stderr[-500:]
 
 
 def test_paper_writes_every_plot_table_and_the_report(paper_dir):
     out, output, _ = paper_dir
-    section7 = [s for s in PAPER_SCENARIOS if s.startswith("sec7")]
-    plots = [out / s / f / p for s in section7 for f in ("none", "c3bf") for p in PLOTS]
-    assert len(plots) == 48 and all(p.stat().st_size > 5000 for p in plots)
     for name in ("report.html", "tables.md", "table_iv_tracking.csv", "table_v_safety.csv", "table_vi_timing.csv"):
         assert (out / name).stat().st_size > 0
     assert (out / "sec7_two_spheres" / "c3bf" / "animation.gif").exists()
     assert "Table V" in output and "Table VI" in output
     html = (out / "report.html").read_text()
     assert "edge case" in html.lower() and "m/s^2" in html
+
+
+def test_every_section_vii_plot_shows_data_in_every_axes(paper_run):
+    """The 48 plots of Section VII, judged by their pixels inside each axes (an empty axis fails)."""
+    out, _, _, boxes = paper_run
+    section7 = [s for s in PAPER_SCENARIOS if s.startswith("sec7")]
+    plots = [out / s / f / p for s in section7 for f in ("none", "c3bf") for p in PLOTS]
+    assert len(set(plots)) == 48
+    for png in plots:
+        crops = axes_pixels(png, boxes[png])
+        assert crops and all(shows_data(c) for c in crops), png
 
 
 def test_paper_baseline_collides_and_c3bf_keeps_the_safe_radius(paper_dir):

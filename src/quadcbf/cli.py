@@ -1,9 +1,16 @@
-"""The quadcbf command line: run one scenario, reproduce the paper, animate, benchmark."""
+"""The quadcbf command line: run one scenario, reproduce the paper, animate, benchmark.
+
+Exit codes: 0 done; 2 bad input (a scenario file, an option, an output directory that cannot be
+written), reported before anything flies; 1 a flight that diverged (FlightDivergedError). Errors are
+one line on stderr, ``error: ...``, without a traceback.
+"""
 
 from __future__ import annotations
 
 import json
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import click
@@ -11,15 +18,42 @@ import click
 from quadcbf.safety.config import FILTERS, SOLVERS
 
 
+def _fail(message: str, code: int = 2) -> None:
+    click.echo(f"error: {message}", err=True)
+    sys.exit(code)
+
+
 def _load(scenario: str):
-    from quadcbf.scenarios.library import resolve_scenario
     from quadcbf.scenarios.loader import ScenarioError, load_scenario
 
     try:
-        return load_scenario(resolve_scenario(scenario))
+        return load_scenario(scenario)
     except ScenarioError as err:
-        click.echo(f"error: {err}", err=True)
-        sys.exit(2)
+        _fail(str(err))
+
+
+def _prepare_out(out_dir: Path) -> None:
+    """Create the output directory and prove it writable, before any flight (exit 2 if not)."""
+    if out_dir.exists() and not out_dir.is_dir():
+        _fail(f"--out: {out_dir} is a file, not a directory")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".quadcbf-write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        culprit = f" ({exc.filename})" if exc.filename and Path(exc.filename) != out_dir else ""
+        _fail(f"--out: cannot write to {out_dir}: {exc.strerror or exc}{culprit}")
+
+
+def _fly(scenario, filter_name: str | None = None, solver: str | None = None):
+    """simulate(), with a diverged flight reported as an error (exit 1)."""
+    from quadcbf.simulation.runner import FlightDivergedError, simulate
+
+    try:
+        return simulate(scenario, filter_name, solver)
+    except FlightDivergedError as err:
+        _fail(str(err), code=1)
 
 
 def _summary(metrics: dict) -> str:
@@ -36,9 +70,16 @@ def _summary(metrics: dict) -> str:
         t = metrics["filter_time_us"]
         rows.append(("filter time mean / p99 / max (us)", f"{t['mean']:.1f} / {t['p99']:.1f} / {t['max']:.1f}"))
         rows.append(("infeasible steps", str(metrics["infeasible_steps"])))
+        if metrics.get("max_thrust_correction_n") is not None:
+            rows.append(("max thrust correction (N)", f"{metrics['max_thrust_correction_n']:.3f}"))
+        if metrics.get("max_velocity_correction_m_s") is not None:
+            rows.append(("max velocity correction (m/s)", f"{metrics['max_velocity_correction_m_s']:.3f}"))
+    one_off = max(metrics["wall_time_s"] - metrics["loop_time_s"], 0.0)
     rows += [("max tilt (deg)", f"{metrics['max_tilt_deg']:.1f}"),
              ("max speed (m/s)", f"{metrics['max_speed_m_s']:.2f}"),
-             ("real-time factor", f"{metrics['real_time_factor']:.0f}x")]
+             ("real-time factor (flight loop)", f"{metrics['real_time_factor']:.0f}x"),
+             ("wall time (s)", f"{metrics['wall_time_s']:.3f}, of which {one_off:.3f} one-off set-up "
+                               "(numba code load, filter set-up)")]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
@@ -62,16 +103,16 @@ def main() -> None:
 def run(scenario: str, out_dir: Path | None, filter_name: str | None, solver: str | None, as_json: bool,
         plots: bool, video: bool) -> None:
     """Fly SCENARIO (a TOML file or a shipped scenario name) and report its metrics."""
-    from quadcbf.paper import save_flight
-    from quadcbf.simulation.runner import simulate
+    from quadcbf.reporting.flight_files import save_flight
 
     sc = _load(scenario)
-    log = simulate(sc, filter_name, solver)
-    out_dir = out_dir or Path("runs") / sc.name / log.meta["filter"]
+    out_dir = out_dir or Path("runs") / sc.name / (filter_name or sc.safety.filter)
+    _prepare_out(out_dir)
+    log = _fly(sc, filter_name, solver)
     record = save_flight(log, out_dir, plots=plots, video=video)
     metrics = record["metrics"]
     if as_json:
-        click.echo(json.dumps(metrics, indent=2))
+        click.echo(json.dumps(metrics, indent=2, allow_nan=False))
     else:
         click.echo(_summary(metrics))
         click.echo(f"written to {out_dir}")
@@ -79,23 +120,25 @@ def run(scenario: str, out_dir: Path | None, filter_name: str | None, solver: st
 
 @main.command()
 @click.argument("scenario")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None)
-@click.option("--filter", "filter_name", type=click.Choice(FILTERS), default=None)
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Directory for animation.gif (and .mp4) (default runs/<scenario>/<filter>).")
+@click.option("--filter", "filter_name", type=click.Choice(FILTERS), default=None,
+              help="Override the scenario's [safety] filter.")
 def animate(scenario: str, out_dir: Path | None, filter_name: str | None) -> None:
     """Write an animation of SCENARIO's flight (GIF, and MP4 when an ffmpeg writer exists)."""
     from quadcbf.reporting.animation import animate_flight
-    from quadcbf.simulation.runner import simulate
 
     sc = _load(scenario)
-    log = simulate(sc, filter_name)
-    out_dir = out_dir or Path("runs") / sc.name / log.meta["filter"]
+    out_dir = out_dir or Path("runs") / sc.name / (filter_name or sc.safety.filter)
+    _prepare_out(out_dir)
+    log = _fly(sc, filter_name)
     for path in animate_flight(log, out_dir / "animation.gif"):
         click.echo(f"wrote {path}")
 
 
 @main.command()
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("paper_out"),
-              show_default=True)
+              show_default=True, help="Directory for report.html, results.json, the tables and one folder per flight.")
 @click.option("--filters", default="none,c3bf", show_default=True,
               help=f"Comma-separated filters from: {', '.join(FILTERS)}.")
 @click.option("--no-video", is_flag=True, help="Skip the animations.")
@@ -108,12 +151,15 @@ def paper(out_dir: Path, filters: str, no_video: bool) -> None:
     from quadcbf.paper import run_paper
     from quadcbf.reporting.tables import format_terminal_tables
     from quadcbf.scenarios.library import PAPER_SCENARIOS
+    from quadcbf.simulation.runner import FlightDivergedError
 
-    names = [f.strip() for f in filters.split(",") if f.strip()]
+    names = list(dict.fromkeys(f.strip() for f in filters.split(",") if f.strip()))  # duplicates flown once
     unknown = [f for f in names if f not in FILTERS]
-    if unknown or not names:
-        click.echo(f"error: --filters: unknown filter(s) {unknown}; choose from {', '.join(FILTERS)}", err=True)
-        sys.exit(2)
+    if not names:
+        _fail(f"--filters: no filter given; choose from {', '.join(FILTERS)}")
+    if unknown:
+        _fail(f"--filters: unknown filter(s) {', '.join(unknown)}; choose from {', '.join(FILTERS)}")
+    _prepare_out(out_dir)
     start = time.perf_counter()
     with tqdm(total=len(PAPER_SCENARIOS) * len(names), unit="flight", file=sys.stderr) as bar:
         started = [0]
@@ -124,7 +170,11 @@ def paper(out_dir: Path, filters: str, no_video: bool) -> None:
             started[0] += 1
             bar.set_description(label)
 
-        results = run_paper(out_dir, names, video=not no_video, progress=progress)
+        try:
+            results = run_paper(out_dir, names, video=not no_video, progress=progress)
+        except FlightDivergedError as err:
+            bar.close()
+            _fail(str(err), code=1)
         bar.update(bar.total - bar.n)
     click.echo(format_terminal_tables(results))
     click.echo(f"\nwrote {out_dir}/report.html, results.json, tables.md and CSVs "

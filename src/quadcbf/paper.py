@@ -11,34 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
+from quadcbf.atomic_files import write_json_atomic, write_text_atomic
 from quadcbf.scenarios.library import PAPER_SCENARIOS, shipped_scenarios
 from quadcbf.scenarios.loader import load_scenario
 from quadcbf.scenarios.model import Scenario
-from quadcbf.simulation.log import write_json_atomic
 from quadcbf.simulation.metrics import flight_metrics
 from quadcbf.simulation.runner import simulate
 from quadcbf.vehicle import GRAVITY_M_S2
 
 DEFAULT_FILTERS = ("none", "c3bf")
-
-
-def save_flight(log, out_dir: Path, plots: bool = True, video: bool = False) -> dict:
-    """Write flight.npz, metrics.json and (optionally) the six plots and an animation to out_dir."""
-    from quadcbf.reporting.plots import plot_flight
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    log.save(out_dir / "flight.npz")
-    metrics = flight_metrics(log)
-    write_json_atomic(out_dir / "metrics.json", metrics)
-    record = {"scenario": metrics["scenario"], "filter": metrics["filter"], "dir": str(out_dir), "plots": {}}
-    if plots:
-        record["plots"] = {k: str(v) for k, v in plot_flight(log, out_dir).items()}
-    if video:
-        from quadcbf.reporting.animation import animate_flight
-
-        paths = animate_flight(log, out_dir / "animation.gif")
-        record["animation"] = str(paths[0]) if paths else None
-    return record | {"metrics": metrics}
 
 
 def edge_case_note(scenario: Scenario, metrics_by_filter: dict[str, dict]) -> str:
@@ -63,11 +44,15 @@ def edge_case_note(scenario: Scenario, metrics_by_filter: dict[str, dict]) -> st
 
 def run_paper(out_dir: str | Path, filters: Sequence[str] = DEFAULT_FILTERS, plots: bool = True,
               video: bool = True, progress: Callable[[str], None] | None = None) -> list[dict]:
-    """Fly every paper scenario with every filter; write results, tables, plots and report.html."""
-    from quadcbf.reporting.files import write_text_atomic
+    """Fly every paper scenario with every filter; write results, tables, plots and report.html.
+
+    A filter named twice is flown once (the first mention keeps its place).
+    """
+    from quadcbf.reporting.flight_files import save_flight
     from quadcbf.reporting.html_report import write_report
     from quadcbf.reporting.tables import tables_markdown, write_table_csvs
 
+    filters = list(dict.fromkeys(filters))
     out = Path(out_dir)
     library = shipped_scenarios()
     scenarios = [load_scenario(library[name]) for name in PAPER_SCENARIOS]

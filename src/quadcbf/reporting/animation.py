@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 from PIL import Image
 
-from quadcbf.reporting.files import atomic_path
+from quadcbf.atomic_files import atomic_path
 from quadcbf.reporting.scene import FLOWN_STYLE, REFERENCE_STYLE, draw_obstacles_xy, scene_extent_m
 from quadcbf.reporting.series import FlightSeries, flight_series, sample_index
 from quadcbf.reporting.shapes import footprint_xy, is_moving

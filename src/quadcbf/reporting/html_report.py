@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from html import escape
 from pathlib import Path
 
-from quadcbf.reporting.files import write_text_atomic
+from quadcbf.atomic_files import write_text_atomic
 from quadcbf.reporting.plots import PLOT_NAMES
 from quadcbf.reporting.series import filter_label
 from quadcbf.reporting.summary import filters_in_order, reading

@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from quadcbf.reporting.files import write_text_atomic
+from quadcbf.atomic_files import write_text_atomic
 
 MISSING = "—"
 

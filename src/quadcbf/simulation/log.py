@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from quadcbf.atomic_files import atomic_path, write_json_atomic  # noqa: F401 (paper.py imports it here)
+from quadcbf.atomic_files import atomic_path
 
 # Columns of FlightLog.command.
 CMD_ROTOR_SPEEDS, CMD_THRUSTS, CMD_COLLECTIVE, CMD_MOMENTS, CMD_V_NOM, CMD_V_CMD, CMD_SLACK = 0, 4, 8, 9, 12, 15, 18
