@@ -6,11 +6,12 @@ waypoints), and 1-3 obstacles of radius 0.3-0.6 m (spheres, vertical cylinders o
 cylinders across the path) centred on the path at 30-70 % of its length, offset sideways by at most half a
 radius, so the unfiltered flight must collide (checked for every field). Flights last trajectory + 3 s.
 
-Measured with seed 2024 (50 fields, c3bf cone smoothing 0.5 m/s, rotor-level l = 0.05 m, safety code as of
-83622aa), ~4 s for the 200 flights; printed at the end of every run ("measured" section, tests/conftest.py):
+Measured with seed 2024 (50 fields, c3bf cone smoothing 0.5 m/s, rotor-level l = 0.05 m, tie-break
+upwards past horizontal cylinders), ~4 s for the 200 flights; printed at the end of every run
+("measured" section, tests/conftest.py):
     none       collision rate 100 %, mean min clearance -0.58 m
-    c3bf       collision rate 0 %, min clearance 0.104 m, mean 0.152 m, goal reached (< 0.3 m) 100 %
-    distance   collision rate 0 %, min clearance 0.085 m, goal reached 80 % (wide detours, slow to settle)
+    c3bf       collision rate 0 %, min clearance 0.108 m, mean 0.154 m, goal reached (< 0.3 m) 100 %
+    distance   collision rate 0 %, min clearance 0.268 m, goal reached 96 % (wide detours, slow to settle)
     c3bf-rotor collision rate 0 %, min clearance 0.108 m, goal reached 98 %: in 1 field the Iris tilts to
                91 deg (with l = 0.1 m: 4 fields, up to 147 deg)
 Asserted: every nominal path collides; no collision with c3bf (and its goal rate >= 90 %), distance or
@@ -115,8 +116,8 @@ def test_c3bf_never_collides_and_reaches_the_goal(campaign):
 
 @pytest.mark.parametrize("name", ["distance", "c3bf-rotor"])
 def test_the_other_filters_never_collide_at_their_defaults(campaign, name):
-    """Measured: no collision for either (min clearance +0.085 m and +0.108 m). Their detours and tilts
-    (goal reached 80 % and 98 %; c3bf-rotor tilts past 90 deg in 1 field) are findings, printed only."""
+    """Measured: no collision for either (min clearance +0.268 m and +0.108 m). Their detours and tilts
+    (goal reached 96 % and 98 %; c3bf-rotor tilts past 90 deg in 1 field) are findings, printed only."""
     fields, results, summary, text = campaign
     hits = [(fields[i].name, round(m["min_clearance_m"], 3)) for i, m in enumerate(results[name]) if m["collision"]]
     assert not hits, f"{name} collided in {hits}\n{text}"

@@ -122,13 +122,15 @@ def test_head_on_vertical_cylinder_deadlock_is_broken_to_the_right():
     assert m["final_position_error_m"] < 0.1  # measured 0.027
 
 
-def test_head_on_horizontal_cylinder_is_passed_perpendicular_to_its_axis():
+@pytest.mark.parametrize("filter_name", ["c3bf", "distance"])
+def test_head_on_horizontal_cylinder_is_passed_perpendicular_to_its_axis(filter_name):
     """A horizontal cylinder (axis y, 2 m long) straight across the path: the vehicle cannot escape by
-    sliding along the axis (the projection C3BF leaves that motion free); it passes under or over it
-    (measured: under, z ~ 0.29 m at the axis, clearance 0.113 m) and reaches the goal."""
+    sliding along the axis (the projected barrier leaves that motion free, and for an unbounded cylinder
+    it never ends); it passes under or over it and reaches the goal. Measured: c3bf under (z ~ 0.28 m at
+    the axis, clearance 0.113 m); distance over, after the tie-break's upward bias (z ~ 3.1 m)."""
     sc = scenario([[0, 0, 1.0], [6.0, 0, 1.0]], [cylinder([3, 0, 1], 0.4, 2.0, axis=(0, 1, 0))],
                   name="head-on-horizontal-cylinder", extra_s=6.0)
-    log, m = fly(sc, "c3bf")
+    log, m = fly(sc, filter_name)
     p = log.position
     assert m["collision"] is False and m["min_clearance_m"] > 0.0
     crossing = np.abs(p[:, 0] - 3.0) < 0.1

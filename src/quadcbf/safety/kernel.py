@@ -31,6 +31,7 @@ STALL_MIN_SPEED_M_S = 0.2
 STALL_RATIO = 0.25
 TIE_BREAK_GAIN = 0.5
 TIE_BREAK_MAX_M_S = 1.0
+TIE_BREAK_RIGHT_MIN = 0.1  # |bias . right| below this: bias upwards instead (tie_break_direction)
 ACTIVE_TOL = 1e-7
 
 FLAG_CHANGED, FLAG_INFEASIBLE, FLAG_TIE_BREAK, FLAG_INSIDE = 0, 1, 2, 3
@@ -64,8 +65,8 @@ def right_of(p_rel):
 def tie_break_direction(p_rel, P, obstacle):
     """Where to bias a blocked nominal: to the right of the line of sight, within the directions that
     open the cone. Beside a cylinder (P != I) motion along its axis is free, so the bias must be
-    perpendicular to both the line of sight and the axis: p_rel x n, signed to the right (or upwards
-    when the line of sight is vertical). Vertical cylinders and spheres: right_of(p_rel)."""
+    perpendicular to both the line of sight and the axis: p_rel x n, signed to the right, or upwards
+    when that is nearly vertical. Vertical cylinders and spheres: right_of(p_rel)."""
     right = right_of(p_rel)
     if P[0, 0] + P[1, 1] + P[2, 2] > 2.5:  # sphere, or beyond a cylinder's end
         return right
@@ -75,9 +76,11 @@ def tie_break_direction(p_rel, P, obstacle):
         return right
     d = d / n
     s = d @ right
-    if s < 0.0 or (s == 0.0 and d[2] < 0.0):
-        d = -d
-    return d
+    # Sign: to the right, unless the bias is almost vertical (an axis nearly along "right", e.g. a
+    # horizontal cylinder across the path), where s is rounding noise: then upwards. A sign taken
+    # from noise would flip between ticks and the vehicle would never leave the stall.
+    flip = s < 0.0 if abs(s) > TIE_BREAK_RIGHT_MIN else d[2] < 0.0
+    return -d if flip else d
 
 
 @njit(cache=True)
