@@ -268,8 +268,9 @@ def test_reading_is_computed_from_the_metrics():
     assert "With c3bf the vehicle still collides in 1 of 2 scenarios (edge | case: first contact at 0.60 s" in text
     assert "infeasible (relaxed by the slack) on 3 steps, in 2 spheres" in text
     safe = [m for m in METRICS if m["scenario"] == "2 spheres"]
-    assert "With c3bf the vehicle collides in none of the 1 scenario; the minimum clearance is 0.110 m" \
-        in " ".join(reading(safe))
+    one = " ".join(reading(safe))
+    assert "Without a filter the vehicle collides in the one scenario (2 spheres)" in one
+    assert "With c3bf the vehicle does not collide in the one scenario; the minimum clearance is 0.110 m" in one
 
 
 # ---------------------------------------------------------------- HTML
