@@ -13,7 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
-from quadcbf.safety.config import KIND_C3BF_ROTOR
+from quadcbf.safety.config import FILTER_KINDS, KIND_C3BF_ROTOR
 from quadcbf.safety.kernel import (
     N_FLAGS,
     FilterParams,
@@ -46,6 +46,9 @@ class SafetyFilter(Protocol):
                  a_d: np.ndarray) -> tuple[np.ndarray, FilterOutcome]: ...
 
 
+KIND_NAMES = {kind: name for name, kind in FILTER_KINDS.items()}
+
+
 def _outcome(m: int) -> FilterOutcome:
     return FilterOutcome(np.zeros(m), np.zeros(m, dtype=np.bool_), np.zeros(N_FLAGS))
 
@@ -59,6 +62,10 @@ class VelocityFilter:
                  solver: ProjectionSolver | None = None) -> None:
         self.params, self.obstacles, self.kv_over_m = params, np.ascontiguousarray(obstacles), kv_over_m
         self.solver = solver or make_solver("active-set", params.slack_weight)
+
+    @property
+    def name(self) -> str:
+        return KIND_NAMES[self.params.kind]
 
     def __call__(self, t, x, nominal, a_d):
         fp, out = self.params, _outcome(len(self.obstacles))
@@ -82,6 +89,10 @@ class RotorFilter:
                  solver: ProjectionSolver | None = None) -> None:
         self.params, self.obstacles, self.vehicle = params, np.ascontiguousarray(obstacles), vehicle
         self.solver = solver or make_solver("active-set", params.slack_weight)
+
+    @property
+    def name(self) -> str:
+        return KIND_NAMES[self.params.kind]
 
     def __call__(self, t, x, nominal, a_d):
         fp, out = self.params, _outcome(len(self.obstacles))

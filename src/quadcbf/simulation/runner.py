@@ -16,7 +16,7 @@ from quadcbf.control.geometric import reference_table
 from quadcbf.dynamics.backend import EmbeddedBackend, PhysicsBackend
 from quadcbf.dynamics.state import STATE_SIZE, initial_state
 from quadcbf.safety.config import FILTER_KINDS, KIND_C3BF_ROTOR, KIND_NONE, SafetyConfig
-from quadcbf.safety.filters import RotorFilter, SafetyFilter, VelocityFilter, make_filter
+from quadcbf.safety.filters import SafetyFilter, make_filter
 from quadcbf.safety.kernel import N_FLAGS, FilterParams
 from quadcbf.safety.obstacles import pack
 from quadcbf.safety.qp import DEFAULT_SLACK_WEIGHT
@@ -26,8 +26,6 @@ from quadcbf.simulation.clock import cycles_per_second
 from quadcbf.simulation.log import CMD_WIDTH, FlightLog
 from quadcbf.simulation.loop import MAX_BODY_RATE_RAD_S, MAX_SPEED_M_S, fly, state_is_sane
 from quadcbf.simulation.plugin_loop import fly_plugins
-
-KIND_NAMES = {kind: name for name, kind in FILTER_KINDS.items()}
 
 
 class FlightDivergedError(RuntimeError):
@@ -57,8 +55,6 @@ def filter_label(safety_filter: SafetyFilter) -> str:
     name = getattr(safety_filter, "name", None)
     if isinstance(name, str) and name:
         return name
-    if isinstance(safety_filter, (VelocityFilter, RotorFilter)):
-        return KIND_NAMES[safety_filter.params.kind]
     return type(safety_filter).__name__
 
 
