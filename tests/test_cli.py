@@ -65,11 +65,25 @@ def test_a_diverging_flight_is_an_error_with_exit_1(tmp_path, monkeypatch):
     path = tmp_path / "slow.toml"
     path.write_text('name = "slow"\nduration = 10.0\n[sim]\nphysics_hz = 1\ncontrol_hz = 1\n[trajectory]\n'
                     'kind = "minsnap"\nwaypoints = [[0, 0, 1], [4, 0, 1]]\nspeed = 1.0\n')
-    result = CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path / "out"), "--json"])
+    result = CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path / "out" / "slow"), "--json"])
     assert result.exit_code == 1, result.output
     assert re.search(r"^error: .*slow\.toml: the flight diverged at t = \d", result.stderr)
     assert "Traceback" not in result.output and "NaN" not in result.output
-    assert not (tmp_path / "out" / "metrics.json").exists()
+    assert not (tmp_path / "out").exists()  # the directories made for the flight are gone again
+    kept = tmp_path / "kept"
+    (kept / "old.txt").parent.mkdir()
+    (kept / "old.txt").write_text("an earlier result")
+    assert CliRunner().invoke(main, ["run", str(path), "--out", str(kept)]).exit_code == 1
+    assert (kept / "old.txt").read_text() == "an earlier result"  # nothing that existed is touched
+
+
+def test_huge_gains_are_refused_before_flying(tmp_path):
+    path = tmp_path / "gain.toml"
+    path.write_text('name = "gain"\nduration = 2.0\n[trajectory]\nkind = "hover"\nposition = [0, 0, 1]\n'
+                    '[controller]\nk_position = 1e300\n')
+    result = CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "gain.toml: controller.k_position: must be between 0 and 10000, got 1e+300" in result.stderr
 
 
 @pytest.fixture

@@ -12,13 +12,14 @@ import os
 import sys
 import tempfile
 from pathlib import Path
+from typing import NoReturn
 
 import click
 
 from quadcbf.safety.config import FILTERS, SOLVERS
 
 
-def _fail(message: str, code: int = 2) -> None:
+def _fail(message: str, code: int = 2) -> NoReturn:
     click.echo(f"error: {message}", err=True)
     sys.exit(code)
 
@@ -32,10 +33,14 @@ def _load(scenario: str):
         _fail(str(err))
 
 
-def _prepare_out(out_dir: Path) -> None:
-    """Create the output directory and prove it writable, before any flight (exit 2 if not)."""
+def _prepare_out(out_dir: Path) -> Path | None:
+    """Create the output directory and prove it writable, before any flight (exit 2 if not).
+
+    Returns the outermost directory this created (None if it existed), for ``_fly`` to remove
+    again, if still empty, when the flight fails."""
     if out_dir.exists() and not out_dir.is_dir():
         _fail(f"--out: {out_dir} is a file, not a directory")
+    missing = [d for d in (out_dir, *out_dir.parents) if not d.exists()]
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".quadcbf-write-test-")
@@ -44,15 +49,31 @@ def _prepare_out(out_dir: Path) -> None:
     except OSError as exc:
         culprit = f" ({exc.filename})" if exc.filename and Path(exc.filename) != out_dir else ""
         _fail(f"--out: cannot write to {out_dir}: {exc.strerror or exc}{culprit}")
+    return missing[-1] if missing else None
 
 
-def _fly(scenario, filter_name: str | None = None, solver: str | None = None):
-    """simulate(), with a diverged flight reported as an error (exit 1)."""
+def _remove_empty(out_dir: Path, created: Path | None) -> None:
+    """Remove out_dir and its parents up to ``created`` while they are empty (nothing was written)."""
+    if created is None:
+        return
+    for d in (out_dir, *out_dir.parents):
+        try:
+            d.rmdir()  # only succeeds on an empty directory
+        except OSError:
+            return
+        if d == created:
+            return
+
+
+def _fly(scenario, filter_name: str | None = None, solver: str | None = None, *, out_dir: Path,
+         created: Path | None):
+    """simulate(), with a diverged flight reported as an error (exit 1) and no empty output left."""
     from quadcbf.simulation.runner import FlightDivergedError, simulate
 
     try:
         return simulate(scenario, filter_name, solver)
     except FlightDivergedError as err:
+        _remove_empty(out_dir, created)
         _fail(str(err), code=1)
 
 
@@ -107,8 +128,8 @@ def run(scenario: str, out_dir: Path | None, filter_name: str | None, solver: st
 
     sc = _load(scenario)
     out_dir = out_dir or Path("runs") / sc.name / (filter_name or sc.safety.filter)
-    _prepare_out(out_dir)
-    log = _fly(sc, filter_name, solver)
+    created = _prepare_out(out_dir)
+    log = _fly(sc, filter_name, solver, out_dir=out_dir, created=created)
     record = save_flight(log, out_dir, plots=plots, video=video)
     metrics = record["metrics"]
     if as_json:
@@ -130,8 +151,8 @@ def animate(scenario: str, out_dir: Path | None, filter_name: str | None) -> Non
 
     sc = _load(scenario)
     out_dir = out_dir or Path("runs") / sc.name / (filter_name or sc.safety.filter)
-    _prepare_out(out_dir)
-    log = _fly(sc, filter_name)
+    created = _prepare_out(out_dir)
+    log = _fly(sc, filter_name, out_dir=out_dir, created=created)
     for path in animate_flight(log, out_dir / "animation.gif"):
         click.echo(f"wrote {path}")
 
@@ -159,7 +180,7 @@ def paper(out_dir: Path, filters: str, no_video: bool) -> None:
         _fail(f"--filters: no filter given; choose from {', '.join(FILTERS)}")
     if unknown:
         _fail(f"--filters: unknown filter(s) {', '.join(unknown)}; choose from {', '.join(FILTERS)}")
-    _prepare_out(out_dir)
+    created = _prepare_out(out_dir)
     start = time.perf_counter()
     with tqdm(total=len(PAPER_SCENARIOS) * len(names), unit="flight", file=sys.stderr) as bar:
         started = [0]
@@ -173,7 +194,7 @@ def paper(out_dir: Path, filters: str, no_video: bool) -> None:
         try:
             results = run_paper(out_dir, names, video=not no_video, progress=progress)
         except FlightDivergedError as err:
-            bar.close()
+            _remove_empty(out_dir, created)  # kept if any flight finished (results.json is written per flight)
             _fail(str(err), code=1)
         bar.update(bar.total - bar.n)
     click.echo(format_terminal_tables(results))

@@ -21,7 +21,10 @@ MIN_SEGMENT_S, MAX_SEGMENT_S = 0.05, 1e4
 2.8 h (beyond any multirotor's endurance; 1e300 s overflows the polynomial's powers of time)."""
 MIN_CONTROL_HZ = 50.0
 """The SE(3) law runs the attitude loop too: the paper scenarios degrade below 25 Hz, lose the mission
-at 10 Hz and diverge at 5 Hz; 50 Hz keeps a factor 5 from the cliff."""
+at 10 Hz and diverge at 5 Hz; 50 Hz is 5 times the rate that loses the mission."""
+MAX_GAIN = 1e4
+"""Each SE(3) gain (N/m, N s/m, N m, N m s): some 1000 times the Pegasus Iris gains; far above it the
+desired force and moments overflow long before any rotor could follow them."""
 MAX_PHYSICS_HZ = 1e5
 """A 10 us physics step is far finer than the rotor and attitude time constants need."""
 MAX_CONTROL_TICKS = 1_000_000
@@ -38,7 +41,7 @@ def control_ticks(duration_s: float, control_hz: float) -> int:
 
 def flight_size_problem(duration_s: float, control_hz: float, physics_hz: float) -> str | None:
     """Why a flight of this length at these rates is too big to run, or None if it fits."""
-    ticks = duration_s * control_hz + 1
+    ticks = control_ticks(duration_s, control_hz) if duration_s * control_hz < 1e15 else float("inf")
     if ticks > MAX_CONTROL_TICKS:
         return (f"{duration_s:.3g} s at sim.control_hz = {control_hz:.3g} Hz is {ticks:.3g} control ticks, more "
                 f"than the {MAX_CONTROL_TICKS:,} a flight log may hold (about 0.6 kB each); shorten the flight "

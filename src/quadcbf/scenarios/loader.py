@@ -172,7 +172,8 @@ def _controller(t: Table, vehicle: Vehicle) -> ControllerGains:
     for name in CONTROLLER_KEYS:
         if t.has(name):
             is_switch = name.endswith("feedforward")
-            kwargs[name] = t.boolean(name) if is_switch else t.number(name, positive=True)
+            kwargs[name] = t.boolean(name) if is_switch else t.number(name, positive=True,
+                                                                     within=(0.0, limits.MAX_GAIN))
     with reraise_as(t.source, t.prefix):
         return ControllerGains.scaled_for(vehicle, **kwargs)
 
@@ -304,9 +305,14 @@ def _csv(t: Table) -> Trajectory:
     from quadcbf.trajectories.csv_file import CsvTrajectory
 
     try:
-        return CsvTrajectory.from_file(path)
+        trajectory = CsvTrajectory.from_file(path)
     except (ValueError, OSError) as exc:
         raise t.error("file", f"invalid trajectory file: {exc}") from exc
+    far = np.abs(trajectory.positions).max()
+    if far > limits.MAX_COORDINATE_M:
+        raise t.error("file", f"{path}: a position coordinate of {far:.3g} m is beyond the "
+                              f"+-{limits.MAX_COORDINATE_M:g} m any mission needs")
+    return trajectory
 
 
 def _check_start(

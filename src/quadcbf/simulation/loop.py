@@ -21,21 +21,21 @@ from quadcbf.safety.kernel import rotor_filter, velocity_filter
 from quadcbf.simulation.clock import cycles
 from quadcbf.simulation.log import write_command
 
-MAX_SPEED_M_S = 1e3
+DIVERGED_SPEED_M_S = 1e3
 """A speed no multirotor reaches (Mach 3): above it the integration has diverged."""
-MAX_BODY_RATE_RAD_S = 1e4
+DIVERGED_BODY_RATE_RAD_S = 1e4
 """About 1600 rev/s, some 300 times a racing quadrotor's flip rate."""
 
 
 @njit(cache=True)
 def state_is_sane(x) -> bool:
-    """Every entry finite, speed <= MAX_SPEED_M_S and body rate <= MAX_BODY_RATE_RAD_S."""
+    """Every entry finite, speed <= DIVERGED_SPEED_M_S and body rate <= DIVERGED_BODY_RATE_RAD_S."""
     for i in range(x.shape[0]):
         if not np.isfinite(x[i]):
             return False
     speed2 = x[3] * x[3] + x[4] * x[4] + x[5] * x[5]
     rate2 = x[15] * x[15] + x[16] * x[16] + x[17] * x[17]
-    return speed2 <= MAX_SPEED_M_S * MAX_SPEED_M_S and rate2 <= MAX_BODY_RATE_RAD_S * MAX_BODY_RATE_RAD_S
+    return speed2 <= DIVERGED_SPEED_M_S**2 and rate2 <= DIVERGED_BODY_RATE_RAD_S**2
 
 
 @njit(cache=True)

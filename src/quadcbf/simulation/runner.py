@@ -24,7 +24,7 @@ from quadcbf.scenarios.limits import control_ticks, flight_size_problem
 from quadcbf.scenarios.model import Scenario
 from quadcbf.simulation.clock import cycles_per_second
 from quadcbf.simulation.log import CMD_WIDTH, FlightLog
-from quadcbf.simulation.loop import MAX_BODY_RATE_RAD_S, MAX_SPEED_M_S, fly, state_is_sane
+from quadcbf.simulation.loop import DIVERGED_BODY_RATE_RAD_S, DIVERGED_SPEED_M_S, fly, state_is_sane
 from quadcbf.simulation.plugin_loop import fly_plugins
 
 
@@ -45,9 +45,9 @@ def state_problem(x: np.ndarray) -> str:
     if not np.all(np.isfinite(x)):
         return "non-finite state"
     speed, rate = math.hypot(*x[3:6]), math.hypot(*x[15:18])  # hypot: no overflow for huge components
-    if speed > MAX_SPEED_M_S:
-        return f"speed {speed:.3g} m/s, above the {MAX_SPEED_M_S:g} m/s no multirotor reaches"
-    return f"body rate {rate:.3g} rad/s, above {MAX_BODY_RATE_RAD_S:g} rad/s"
+    if speed > DIVERGED_SPEED_M_S:
+        return f"speed {speed:.3g} m/s, above the {DIVERGED_SPEED_M_S:g} m/s no multirotor reaches"
+    return f"body rate {rate:.3g} rad/s, above {DIVERGED_BODY_RATE_RAD_S:g} rad/s"
 
 
 def filter_label(safety_filter: SafetyFilter) -> str:
@@ -137,25 +137,31 @@ def simulate(scenario: Scenario, filter_name: str | None = None, solver: str | N
     start = time.perf_counter()
     compiled = safety_filter is None and backend is None and (
         scenario.safety.solver == "active-set" or level is None)
-    if compiled:
-        diverged, loop_cycles, x_end = fly(x0, ref, 1.0 / scenario.control_hz, substeps, scenario.vehicle.arrays(),
-                                    scenario.gains.array(), obstacles, fp, state, command, barrier, active, flags,
-                                    cycle_counts)
-        filter_time_us = cycle_counts / counter_rate * 1e6  # zero where no filter ran
-        loop_s = loop_cycles / counter_rate
-    else:
-        veh = scenario.vehicle.arrays()
-        if safety_filter is None and level is not None:
-            safety_filter = make_filter(fp, obstacles, veh, scenario.gains.k_velocity, scenario.safety.solver)
-        filter_time_us, diverged, loop_s, x_end = fly_plugins(
-            x0, ref, 1.0 / scenario.control_hz, substeps, veh, scenario.gains.array(), safety_filter,
-            backend or EmbeddedBackend(scenario.vehicle), state, command, barrier, active, flags)
+    builtin_filter = safety_filter is None and level is not None
+    try:
+        if compiled:
+            diverged, loop_cycles, x_end = fly(
+                x0, ref, 1.0 / scenario.control_hz, substeps, scenario.vehicle.arrays(), scenario.gains.array(),
+                obstacles, fp, state, command, barrier, active, flags, cycle_counts)
+            filter_time_us = cycle_counts / counter_rate * 1e6  # zero where no filter ran
+            loop_s = loop_cycles / counter_rate
+        else:
+            veh = scenario.vehicle.arrays()
+            if builtin_filter:
+                safety_filter = make_filter(fp, obstacles, veh, scenario.gains.k_velocity, scenario.safety.solver)
+            filter_time_us, diverged, loop_s, x_end = fly_plugins(
+                x0, ref, 1.0 / scenario.control_hz, substeps, veh, scenario.gains.array(), safety_filter,
+                backend or EmbeddedBackend(scenario.vehicle), state, command, barrier, active, flags)
+    except ArithmeticError as exc:  # e.g. 0/0 in a compiled kernel once the numbers overflowed
+        tick = int(np.flatnonzero(np.any(state != 0.0, axis=1))[-1]) if np.any(state != 0.0) else 0
+        raise FlightDivergedError(_where(scenario), tick / scenario.control_hz,
+                                  f"arithmetic failure: {type(exc).__name__}: {exc}") from exc
     wall = time.perf_counter() - start
     if diverged >= 0:
         raise FlightDivergedError(_where(scenario), (diverged + 1) / scenario.control_hz, state_problem(x_end))
     meta = {
         "scenario": scenario.name, "filter": label, "filter_level": level,
-        "solver": scenario.safety.solver if label == scenario.safety.filter else None,
+        "solver": scenario.safety.solver if builtin_filter else None,
         "loop": "compiled" if compiled else "python",
         "vehicle": scenario.vehicle.name, "vehicle_radius_m": scenario.vehicle_radius_m,
         "margin_m": scenario.safety.margin_m, "kappa": scenario.safety.kappa,
