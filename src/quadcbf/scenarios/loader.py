@@ -205,20 +205,17 @@ def _obstacle(t: Table) -> Obstacle:
     height, axis = float("inf"), [0.0, 0.0, 1.0]
     if shape == "cylinder":
         height = t.number("height", float("inf"), positive=True, allow_inf=True, within=lengths, unit="m")
-        axis = _unit_axis(t)
+        axis = _axis(t)
     with reraise_as(t.source, t.prefix):
         return Obstacle(shape, center, radius, velocity, height, axis)
 
 
-def _unit_axis(t: Table) -> list[float]:
-    """A cylinder's axis, normalised without overflow (scaled by its largest component first)."""
-    axis = np.array(t.vector("axis", [0.0, 0.0, 1.0]))
-    scale = float(np.max(np.abs(axis)))
-    scaled = axis / scale if scale > 0 else axis
-    norm = float(np.linalg.norm(scaled))
-    if scale * norm < 1e-9:
+def _axis(t: Table) -> list[float]:
+    """A cylinder's axis direction, any length but zero (Obstacle normalises it without overflow)."""
+    axis = t.vector("axis", [0.0, 0.0, 1.0])
+    if max(abs(c) for c in axis) < 1e-9:
         raise t.error("axis", "must be a non-zero vector (it is normalised)")
-    return (scaled / norm).tolist()
+    return axis
 
 
 def _velocity(t: Table, name: str, what: str) -> list[float]:

@@ -63,7 +63,7 @@ def fly_plugins(x0: np.ndarray, ref_table: np.ndarray, dt_control: float, subste
             v_cmd, outcome = safety_filter(t, x, v_nom, ref[REF_ACC:REF_ACC + 3])
             time_us[k] = (time.perf_counter() - start) * 1e6
         rotor_cmd, thrusts, f, M = control_step(x, ref, np.asarray(v_cmd, dtype=float), gains, veh)
-        thrusts_nom = thrusts
+        thrusts_nom = thrusts.copy()  # a filter may edit its input in place
         if safety_filter is not None and safety_filter.rotor_level:
             start = time.perf_counter()
             thrusts, outcome = safety_filter(t, x, thrusts, ref[REF_ACC:REF_ACC + 3])
