@@ -77,6 +77,37 @@ def test_flatness_rates_match_finite_differences():
     assert worst_acc < 1e-6
 
 
+def test_rate_feedforward_fades_as_the_desired_force_vanishes():
+    """A free-fall reference (desired force F_d -> 0) with jerk perpendicular to it: the rate feed-forward
+    (the moment minus the same law without it, at rest) follows the unfaded law ~ 1/|F_d| (Omega_d = m|j|/|F_d|)
+    down to 0.1 m g = 1.47 N, where it peaks (0.52 N m), and below fades as |F_d|^2 / |F_d|, i.e. ~ |F_d|:
+    3.6e-9 N m at 1e-8 N, where the unfaded law would ask for 8e7 N m."""
+    from quadcbf.control.geometric import FEEDFORWARD_FADE_WEIGHTS, REF_JERK, REF_SNAP, REF_WIDTH, attitude_control
+
+    veh = iris().arrays()
+    gains = ControllerGains().array()
+    no_ff = gains.copy()
+    no_ff[4] = 0.0
+    x = initial_state([0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [650.0] * 4, [0.0, 0.0, 0.0])
+    ref = np.zeros(REF_WIDTH)
+    ref[REF_JERK:REF_JERK + 3] = [1.0, 0.0, 0.0]
+    ref[REF_SNAP:REF_SNAP + 3] = [0.0, 2.0, 0.0]
+
+    def feedforward(force_n: float) -> float:
+        F = np.array([0.0, 0.0, force_n])
+        with_ff, without = attitude_control(x, F, ref, gains, veh)[1], attitude_control(x, F, ref, no_ff, veh)[1]
+        return float(np.linalg.norm(with_ff - without))
+
+    fade_start = FEEDFORWARD_FADE_WEIGHTS * veh.mass_kg * GRAVITY_M_S2
+    above = np.array([1.0, 1.5, 3.0, 10.0]) * fade_start
+    below = np.array([1e-9, 1e-5, 0.03, 0.3, 0.9]) * fade_start
+    law = [f * feedforward(f) for f in above]  # |F| x feed-forward: constant for the unfaded 1/|F| law
+    np.testing.assert_allclose(law, law[0], rtol=1e-9)
+    faded = [feedforward(f) / f for f in below]  # ~ |F| below the fade start
+    np.testing.assert_allclose(faded, law[0] / fade_start**2, rtol=1e-9)
+    assert max(feedforward(f) for f in np.concatenate([above, below])) <= feedforward(fade_start) * (1 + 1e-12)
+
+
 # ---------------------------------------------------------------------------------------------------
 # Recovery from large attitude errors
 # ---------------------------------------------------------------------------------------------------

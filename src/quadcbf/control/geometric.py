@@ -24,6 +24,10 @@ from quadcbf.vehicle import GRAVITY_M_S2
 # Columns of the reference row the compiled kernels read (see ``reference_table``).
 REF_POS, REF_VEL, REF_ACC, REF_JERK, REF_SNAP, REF_YAW, REF_YAW_RATE, REF_YAW_ACC = 0, 3, 6, 9, 12, 15, 16, 17
 REF_WIDTH = 18
+FEEDFORWARD_FADE_WEIGHTS = 0.1
+"""Below this fraction of the weight m g, |F_d|, the rate feed-forward fades as (|F_d| / (0.1 m g))^2.
+Omega_d grows like |F_d'| / |F_d| as the desired force vanishes (a free-fall reference, where b3d is
+undefined); the fade bounds it and leaves every flight with |F_d| above 0.1 m g unchanged."""
 
 
 def reference_table(trajectory, times_s: np.ndarray) -> np.ndarray:
@@ -86,6 +90,8 @@ def attitude_control(x, F, ref_row, gains, veh):
         if gains[5] > 0.0:  # derivative of the drag feed-forward along the reference
             F1 = V.add(F1, _drag_world(r0, r1, r2, veh.drag_body, V.tup(ref_row[REF_ACC:REF_ACC + 3])))
             F2 = V.add(F2, _drag_world(r0, r1, r2, veh.drag_body, V.tup(ref_row[REF_JERK:REF_JERK + 3])))
+        fade = min(1.0, (V.norm(Ft) / (FEEDFORWARD_FADE_WEIGHTS * m * GRAVITY_M_S2)) ** 2)
+        F1, F2 = V.scale(fade, F1), V.scale(fade, F2)
         yaw_rate, yaw_acc = ref_row[REF_YAW_RATE], ref_row[REF_YAW_ACC]
     else:
         F1 = F2 = (0.0, 0.0, 0.0)
