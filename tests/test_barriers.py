@@ -1,4 +1,4 @@
-"""Barrier functions and constraint rows of the safety filter (DESIGN.md section 5).
+"""Barrier functions and constraint rows of the safety filter (the C3BF of the seed paper, section V).
 
 Every expected value is computed independently of the code under test: h is re-implemented here
 from its definition (h = p.v + |v| sqrt(|p|^2 - r^2), |v| smoothed as sqrt(|v|^2 + eps^2)), with

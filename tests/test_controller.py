@@ -199,7 +199,7 @@ def test_aggressive_loop_tracking_and_feedforward_value(loop_trajectory):
         full feed-forward              0.0093 m
         flatness_feedforward=False     0.219 m   (23.6x)
         drag_feedforward=False         0.105 m   (11.3x)
-    (DESIGN.md's prototype: 0.011 / 0.10 / 0.115 m.) Bounds: full < 0.012 m (30% margin); each
+    (The design notes' prototype: 0.011 / 0.10 / 0.115 m.) Bounds: full < 0.012 m (30% margin); each
     ablation at least 5x worse (the measured ratios are 11x and 24x).
     """
     assert peak_speed_m_s(loop_trajectory) >= 5.0

@@ -205,7 +205,7 @@ def test_iris_hover_thrusts_and_speeds():
     assert np.max(np.abs(moments)) < 1e-12
     w = vehicle.hover_rotor_speeds_rad_s
     np.testing.assert_allclose(w, np.sqrt(f / vehicle.thrust_coefficient), rtol=1e-15)
-    # DESIGN.md: "about 636 to 675 rad/s" (measured 636.11, 675.30, 642.10, 669.60).
+    # the design notes: "about 636 to 675 rad/s" (measured 636.11, 675.30, 642.10, 669.60).
     assert 635.0 < w.min() < 637.0
     assert 674.0 < w.max() < 676.0
     # Geometry: the rear rotors (1, 3) sit closer to the centre of mass along x (0.1251, 0.1242 m)

@@ -45,7 +45,7 @@ KV_OVER_M = K_V / VEH.mass_kg
 F_MAX = VEHICLE.max_rotor_thrust_n
 VEHICLE_RADIUS = 0.2
 ROW_TOL = 1e-9  # the active-set solver is exact up to ~1e-12 relative; 1e-9 absolute on unit rows
-SOLVER_TOL = 1e-6  # OSQP eps_abs = eps_rel = 1e-9 with polishing; DESIGN asks for agreement to ~1e-6
+SOLVER_TOL = 1e-6  # OSQP eps_abs = eps_rel = 1e-9 with polishing; the solvers must agree to 1e-6
 PROPERTY = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 

@@ -1,7 +1,7 @@
 """Vehicle parameters: a frozen dataclass with units in the names, and the airframe presets.
 
 The allocation matrix maps the four rotor thrusts to collective thrust and body moments,
-built from the rotor geometry (DESIGN.md section 3):
+built from the rotor geometry:
     [f, Mx, My, Mz]^T = A [f_1..f_4]^T,  rows [1 1 1 1], [y_i], [-x_i], [dir_i k_m / k_f].
 """
 
@@ -124,7 +124,7 @@ class Vehicle:
 
 
 def iris() -> Vehicle:
-    """The 3DR Iris exactly as the Pegasus Simulator defines it (DESIGN.md section 2)."""
+    """The 3DR Iris exactly as the Pegasus Simulator defines it (its Iris vehicle and rotor parameters)."""
     return Vehicle(
         name="iris",
         mass_kg=1.50,

@@ -1,6 +1,6 @@
 """From collective thrust and body moments to rotor thrusts, with a saturation policy.
 
-Policy (DESIGN.md section 4), so that large attitude errors stay recoverable:
+Policy, so that large attitude errors stay recoverable:
  1. roll/pitch moments first: find the collective range in which the roll/pitch thrust
     differences fit inside [0, f_max] on every rotor, and move the requested collective
     into it (raise it when too low: an upside-down vehicle asking for negative thrust still

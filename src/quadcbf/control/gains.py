@@ -11,7 +11,7 @@ from quadcbf.vehicle import Vehicle, iris
 
 @dataclass(frozen=True)
 class ControllerGains:
-    """Gains of the SE(3) law; defaults are the Pegasus Iris example's (DESIGN.md section 4).
+    """Gains of the SE(3) law; defaults are the Pegasus Simulator's Iris example's.
 
     ``flatness_feedforward``: Omega_d and its derivative from the reference jerk and snap.
     ``drag_feedforward``: cancel the known body drag at the measured velocity (see geometric.py).
