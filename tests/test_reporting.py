@@ -16,7 +16,9 @@ from PIL import Image
 
 from helpers import axes_boxes, axes_pixels, colourful_fraction, recording_axes_boxes, shows_data
 from quadcbf.reporting import animation as anim_mod
+from quadcbf.reporting import plots as plots_mod
 from quadcbf.reporting.animation import animate_flight
+from quadcbf.reporting.flight_files import save_flight
 from quadcbf.reporting.html_report import write_report
 from quadcbf.reporting.plots import DPI, FIGURES, PLOT_NAMES, figure_image, plot_flight
 from quadcbf.reporting.series import flight_series, sample_index
@@ -352,3 +354,40 @@ def test_animation_writes_a_gif_of_many_frames(logs, tmp_path, monkeypatch):
         last = np.asarray(im.convert("RGB"))
     assert colourful_fraction(last) > 0.01
     assert sorted(p.name for p in tmp_path.iterdir()) == ["flight.gif"]
+
+
+# ---------------------------------------------------------------- one flight's directory
+
+
+def test_a_flight_directory_never_mixes_two_flights(logs, tmp_path, monkeypatch):
+    """Plots and animations an earlier flight left are removed when this flight does not write them;
+    other files, and a folder of the same name, are left alone."""
+    def fake_plots(log, out_dir):
+        paths = {name: out_dir / f"{name}.png" for name in PLOT_NAMES}
+        for path in paths.values():
+            path.write_text("new")
+        return paths
+
+    def fake_animation(log, out_path):  # no ffmpeg: a GIF only
+        out_path.write_text("new")
+        return [out_path]
+
+    monkeypatch.setattr(plots_mod, "plot_flight", fake_plots)
+    monkeypatch.setattr(anim_mod, "animate_flight", fake_animation)
+    old = [f"{name}.png" for name in PLOT_NAMES] + ["animation.gif", "animation.mp4", "notes.txt", "other.png"]
+    for name in old:
+        (tmp_path / name).write_text("old")
+    log = logs[("blocked", "c3bf")]
+
+    save_flight(log, tmp_path, plots=True, video=True)
+    assert not (tmp_path / "animation.mp4").exists()  # not rewritten by this flight
+    assert all((tmp_path / f"{name}.png").read_text() == "new" for name in PLOT_NAMES)
+    assert (tmp_path / "animation.gif").read_text() == "new"
+
+    save_flight(log, tmp_path, plots=False, video=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flight.npz", "metrics.json", "notes.txt", "other.png"]
+    assert (tmp_path / "notes.txt").read_text() == "old"
+
+    (tmp_path / "animation.gif").mkdir()
+    save_flight(log, tmp_path, plots=False, video=False)
+    assert (tmp_path / "animation.gif").is_dir()
