@@ -7,13 +7,16 @@ multirotor mission needs and well inside what the numerics handle; the reasons a
 
 from __future__ import annotations
 
+from quadcbf.scenarios.validation import fmt
+
 MAX_COORDINATE_M = 1e5
 """|coordinate| of any position (waypoints, obstacle centres, start): 100 km covers any multirotor
 mission, and float64 still resolves 1e-11 m there."""
 MAX_LENGTH_M = 1e5
-"""Obstacle radius and finite height: the same 100 km scale."""
+"""Obstacle radius and finite height, and the safety margin: the same 100 km scale."""
 MIN_SPEED_M_S, MAX_SPEED_M_S = 0.01, 100.0
-"""Average mission speed: 1 cm/s (slower is a hover) to 100 m/s (about the fastest racing quadrotors)."""
+"""Average mission speed: 1 cm/s (slower is a hover) to 100 m/s (about the fastest racing quadrotors);
+the upper end also bounds the safety filter's commanded-velocity limit v_max."""
 MAX_INITIAL_SPEED_M_S = 100.0
 """Initial vehicle speed, and the speed of a moving obstacle: the same 100 m/s."""
 MIN_SEGMENT_S, MAX_SEGMENT_S = 0.05, 1e4
@@ -25,6 +28,13 @@ at 10 Hz and diverge at 5 Hz; 50 Hz is 5 times the rate that loses the mission."
 MAX_GAIN = 1e4
 """Each SE(3) gain (N/m, N s/m, N m, N m s): some 1000 times the Pegasus Iris gains; far above it the
 desired force and moments overflow long before any rotor could follow them."""
+MAX_MOTOR_TIME_CONSTANT_S = 10.0
+"""Rotor-speed lag: real motors respond in tens of milliseconds; 10 s is hundreds of times that."""
+MAX_KAPPA_PER_S = 1e3
+"""CBF class-K gain kappa (1/s): 1000 times the default; h may then shrink e-fold per millisecond, faster
+than a 500 Hz filter samples, so h' + kappa h >= 0 hardly slows the approach any more."""
+MAX_ANGLE_DEG = 360.0
+"""Initial roll/pitch/yaw and trajectory yaw: one turn either way reaches every angle; beyond is a typo."""
 MAX_PHYSICS_HZ = 1e5
 """A 10 us physics step is far finer than the rotor and attitude time constants need."""
 MAX_CONTROL_TICKS = 1_000_000
@@ -43,11 +53,11 @@ def flight_size_problem(duration_s: float, control_hz: float, physics_hz: float)
     """Why a flight of this length at these rates is too big to run, or None if it fits."""
     ticks = control_ticks(duration_s, control_hz) if duration_s * control_hz < 1e15 else float("inf")
     if ticks > MAX_CONTROL_TICKS:
-        return (f"{duration_s:.3g} s at sim.control_hz = {control_hz:.3g} Hz is {ticks:.3g} control ticks, more "
+        return (f"{fmt(duration_s)} s at sim.control_hz = {fmt(control_hz)} Hz is {fmt(ticks)} control ticks, more "
                 f"than the {MAX_CONTROL_TICKS:,} a flight log may hold (about 0.6 kB each); shorten the flight "
                 f"or lower sim.control_hz")
     steps = duration_s * physics_hz
     if steps > MAX_PHYSICS_STEPS:
-        return (f"{duration_s:.3g} s at sim.physics_hz = {physics_hz:.3g} Hz is {steps:.3g} physics steps, more "
+        return (f"{fmt(duration_s)} s at sim.physics_hz = {fmt(physics_hz)} Hz is {fmt(steps)} physics steps, more "
                 f"than the {MAX_PHYSICS_STEPS:,} allowed; shorten the flight or lower sim.physics_hz")
     return None

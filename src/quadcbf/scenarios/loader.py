@@ -55,6 +55,7 @@ SAFETY_FIELDS = {"filter": "filter", "kappa": "kappa", "margin": "margin_m", "v_
                  "offset_l": "offset_l_m", "solver": "solver"}
 MIN_WAYPOINT_SEPARATION_M = 1e-6
 COORDINATES = (-limits.MAX_COORDINATE_M, limits.MAX_COORDINATE_M)
+ANGLES = (-limits.MAX_ANGLE_DEG, limits.MAX_ANGLE_DEG)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -110,7 +111,7 @@ def parse_scenario(data: dict[str, Any], source: Path | None = None) -> Scenario
     else:
         with reraise_as(source, "trajectory"):
             position = np.array(trajectory.sample(0.0).position, dtype=float).reshape(3)
-    attitude = np.array(initial.vector("attitude_rpy_deg", [0.0, 0.0, 0.0]))
+    attitude = np.array(initial.vector("attitude_rpy_deg", [0.0, 0.0, 0.0], within=ANGLES, unit="deg"))
     velocity = np.array(_velocity(initial, "velocity", "initial speed"))
     _check_start(initial, position, obstacles, vehicle_radius_m, defaulted=not initial.has("position"))
 
@@ -141,7 +142,8 @@ def _vehicle(t: Table) -> tuple[Vehicle, float]:
     with reraise_as(t.source, t.key("preset")):
         vehicle = preset(name)
     if t.has("motor_time_constant"):
-        tau = t.number("motor_time_constant", nonnegative=True)
+        tau = t.number("motor_time_constant", nonnegative=True,
+                       within=(0.0, limits.MAX_MOTOR_TIME_CONSTANT_S), unit="s")
         with reraise_as(t.source, t.key("motor_time_constant")):
             vehicle = vehicle.with_motor_lag(tau)
     return vehicle, radius
@@ -184,11 +186,14 @@ def _safety(t: Table) -> SafetyConfig:
     kwargs: dict[str, Any] = {"filter": t.string("filter", SafetyConfig().filter, choices=FILTERS)}
     if t.has("solver"):
         kwargs["solver"] = t.string("solver", choices=SOLVERS)
-    for key in ("kappa", "v_max", "offset_l"):
-        if t.has(key):
-            kwargs[SAFETY_FIELDS[key]] = t.number(key, positive=True)
+    if t.has("kappa"):
+        kwargs["kappa"] = t.number("kappa", positive=True, within=(0.0, limits.MAX_KAPPA_PER_S), unit="1/s")
+    if t.has("v_max"):
+        kwargs["v_max_m_s"] = t.number("v_max", positive=True, within=(0.0, limits.MAX_SPEED_M_S), unit="m/s")
+    if t.has("offset_l"):
+        kwargs["offset_l_m"] = t.number("offset_l", positive=True)
     if t.has("margin"):
-        kwargs["margin_m"] = t.number("margin", nonnegative=True)
+        kwargs["margin_m"] = t.number("margin", nonnegative=True, within=(0.0, limits.MAX_LENGTH_M), unit="m")
     with reraise_as(t.source, t.prefix):
         return SafetyConfig(**kwargs)
 
@@ -242,7 +247,7 @@ def _trajectory(t: Table, duration_s: float) -> Trajectory:
         from quadcbf.trajectories.hover import Hover
 
         position = t.vector("position", within=COORDINATES, unit="m")
-        yaw = np.deg2rad(t.number("yaw_deg", 0.0))
+        yaw = np.deg2rad(t.number("yaw_deg", 0.0, within=ANGLES, unit="deg"))
         with reraise_as(t.source, t.prefix):
             return Hover(position, duration_s, yaw_rad=float(yaw))
     return _csv(t)
@@ -284,7 +289,7 @@ def _minsnap(t: Table) -> Trajectory:
                 f"expected {len(waypoints) - 1} durations (one per segment between {len(waypoints)} "
                 f"waypoints), got {len(durations)}",
             )
-    yaw = float(np.deg2rad(t.number("yaw_deg", 0.0)))
+    yaw = float(np.deg2rad(t.number("yaw_deg", 0.0, within=ANGLES, unit="deg")))
     with reraise_as(t.source, t.prefix):
         return MinimumSnap(points, durations_s=durations, speed_m_s=speed, yaw_rad=yaw)
 

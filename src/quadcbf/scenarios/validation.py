@@ -39,7 +39,10 @@ class ScenarioError(ValueError):
 
 
 def fmt(x: float) -> str:
-    """A number as a short human string (3 significant digits keep messages readable)."""
+    """A number as a short human string: 3 significant digits, but from 1000 up to 1e7 as a plain
+    (rounded) integer rather than ``1e+03``."""
+    if 999.5 <= abs(x) < 1e7:
+        return f"{x:.0f}"
     return f"{x:.3g}"
 
 
