@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -13,10 +14,20 @@ from quadcbf.safety.obstacles import Obstacle
 from quadcbf.trajectories.base import Trajectory
 from quadcbf.vehicle import Vehicle
 
+RATE_RATIO_TOLERANCE = 1e-9
+"""Relative tolerance of "physics_hz is an integer multiple of control_hz" (the loader's too)."""
+
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
-    """Everything a flight needs, in SI units; built by the loader or directly (defaults as in the files)."""
+    """Everything a flight needs, in SI units; built by the loader or directly (defaults as in the files).
+
+    ``gains`` defaults to the Pegasus Iris gains scaled to ``vehicle`` (ControllerGains.scaled_for),
+    as in a file without a [controller] table; the raw Iris gains make a small airframe unstable.
+    A Scenario built in code is checked here (ValueError naming the field); the loader checks a file
+    first, with messages naming the file and key, so a loaded scenario always passes these checks.
+    ``dataclasses.replace`` keeps the resolved gains: pass ``gains`` again when replacing the vehicle.
+    """
 
     name: str
     duration_s: float
@@ -30,6 +41,38 @@ class Scenario:
     physics_hz: float = 500.0
     control_hz: float = 500.0
     safety: SafetyConfig = field(default_factory=SafetyConfig)  # the c3bf filter at its defaults
-    gains: ControllerGains = field(default_factory=ControllerGains)
+    gains: ControllerGains | None = None  # None: ControllerGains.scaled_for(vehicle)
     description: str = ""
     source: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.gains is None:
+            object.__setattr__(self, "gains", ControllerGains.scaled_for(self.vehicle))
+        for name in ("duration_s", "vehicle_radius_m", "physics_hz", "control_hz"):
+            self._positive(name)
+        ratio = self.physics_hz / self.control_hz
+        steps = round(ratio)
+        if steps < 1 or abs(ratio - steps) > RATE_RATIO_TOLERANCE * ratio:
+            raise ValueError(f"scenario {self.name!r}: physics_hz ({self.physics_hz:g}) must be an integer multiple "
+                             f"of control_hz ({self.control_hz:g}); the ratio is {ratio:.6g}")
+        for name in ("initial_position_m", "initial_attitude_rpy_deg", "initial_velocity_m_s"):
+            object.__setattr__(self, name, self._vector(name))
+
+    def _positive(self, name: str) -> None:
+        value = getattr(self, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                or not (math.isfinite(value) and value > 0):
+            raise ValueError(f"scenario {self.name!r}: {name} must be a positive finite number, not {value!r}")
+
+    def _vector(self, name: str) -> np.ndarray:
+        """The field as a float array of 3 finite numbers (a copy, so the caller's array cannot change it)."""
+        value = getattr(self, name)
+        try:
+            vector = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"scenario {self.name!r}: {name} must be 3 numbers, not {value!r}") from None
+        if vector.shape != (3,):
+            raise ValueError(f"scenario {self.name!r}: {name} must be 3 numbers, got shape {vector.shape}")
+        if not np.all(np.isfinite(vector)):
+            raise ValueError(f"scenario {self.name!r}: {name} must be finite, not {vector.tolist()}")
+        return vector
