@@ -57,6 +57,10 @@ def test_bad_scenario_is_a_clear_error_without_traceback(tmp_path):
     assert missing.exit_code == 2 and "not found" in missing.output
     folder = CliRunner().invoke(main, ["run", str(tmp_path)])
     assert folder.exit_code == 2 and "is a directory, not a scenario file" in folder.output
+    typo = CliRunner().invoke(main, ["run", "sec6_two_sphere"])
+    assert typo.exit_code == 2
+    assert typo.stderr == ("error: sec6_two_sphere: scenario file not found; did you mean 'sec6_two_spheres'? "
+                           "(`quadcbf scenarios` lists the shipped scenarios)\n")
 
 
 def test_a_diverging_flight_is_an_error_with_exit_1(tmp_path, monkeypatch):

@@ -342,6 +342,16 @@ def test_missing_scenario_file(tmp_path: Path) -> None:
     assert str(info.value) == f"{path}: scenario file not found"
 
 
+def test_a_mistyped_shipped_name_suggests_the_closest(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("sec6_two_sphere")
+    assert str(info.value) == ("sec6_two_sphere: scenario file not found; did you mean 'sec6_two_spheres'? "
+                               "(`quadcbf scenarios` lists the shipped scenarios)")
+    with pytest.raises(ScenarioError, match=r"^qwerty\.toml: scenario file not found \(`quadcbf scenarios`"):
+        load_scenario("qwerty.toml")  # nothing close: only where to look
+
+
 def test_constructor_value_errors_are_rewrapped_with_the_key(tmp_path: Path, monkeypatch) -> None:
     import quadcbf.trajectories.minsnap as minsnap
 

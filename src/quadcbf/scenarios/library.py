@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 from pathlib import Path
 
 LIBRARY_DIR = Path(__file__).resolve().parent
@@ -23,3 +24,15 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
     if stem in shipped and len(path.parts) == 1:
         return shipped[stem]
     return path  # the loader reports the missing file with its name
+
+
+def missing_hint(name_or_path: str | Path) -> str:
+    """For a bare name that is neither a file nor a shipped scenario: the closest shipped name, if any,
+    and where to list them ("" for a path with a folder, which is clearly not meant as a shipped name)."""
+    path = Path(name_or_path)
+    if len(path.parts) != 1:
+        return ""
+    stem = path.name[:-5] if path.name.endswith(".toml") else path.name
+    close = difflib.get_close_matches(stem, list(shipped_scenarios()), n=1, cutoff=0.6)
+    guess = f"; did you mean {close[0]!r}?" if close else ""
+    return f"{guess} (`quadcbf scenarios` lists the shipped scenarios)"

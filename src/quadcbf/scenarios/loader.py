@@ -21,7 +21,7 @@ from quadcbf.safety.config import FILTERS, SOLVERS, SafetyConfig
 from quadcbf.safety.geometry import surface_distance_m
 from quadcbf.safety.obstacles import Obstacle
 from quadcbf.scenarios import limits
-from quadcbf.scenarios.library import resolve_scenario
+from quadcbf.scenarios.library import missing_hint, resolve_scenario
 from quadcbf.scenarios.model import Scenario
 from quadcbf.scenarios.validation import ScenarioError, Table, fmt, reraise_as
 from quadcbf.trajectories.base import Trajectory
@@ -65,13 +65,13 @@ def load_scenario(path: str | Path) -> Scenario:
     (``quadcbf scenarios`` lists them), so the same call works from any directory. Every problem is
     raised as a :class:`ScenarioError`.
     """
-    path = resolve_scenario(path)
+    given, path = path, resolve_scenario(path)
     if path.is_dir():
         raise ScenarioError(path, "", "is a directory, not a scenario file")
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise ScenarioError(path, "", "scenario file not found") from None
+        raise ScenarioError(path, "", f"scenario file not found{missing_hint(given)}") from None
     except OSError as exc:
         raise ScenarioError(path, "", f"cannot read scenario file: {exc.strerror or exc}") from None
     try:
