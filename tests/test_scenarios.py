@@ -342,6 +342,16 @@ def test_missing_scenario_file(tmp_path: Path) -> None:
     assert str(info.value) == f"{path}: scenario file not found"
 
 
+def test_the_docs_example_loads_under_a_name_of_its_own() -> None:
+    """docs/scenarios.md's example is valid and not named like a shipped scenario (whose results it would
+    overwrite in runs/<name>/<filter>)."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text()
+    example = re.search(r"```toml\n(.*?)```", text, re.S).group(1)
+    scenario = parse_scenario(loader.tomllib.loads(example))
+    assert scenario.name == "my_two_spheres" and scenario.name not in shipped_scenarios()
+    assert len(scenario.obstacles) == 2
+
+
 def test_a_mistyped_shipped_name_suggests_the_closest(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     with pytest.raises(ScenarioError) as info:
