@@ -15,6 +15,8 @@ from quadcbf.atomic_files import atomic_path
 CMD_ROTOR_SPEEDS, CMD_THRUSTS, CMD_COLLECTIVE, CMD_MOMENTS, CMD_V_NOM, CMD_V_CMD, CMD_SLACK = 0, 4, 8, 9, 12, 15, 18
 CMD_THRUSTS_NOM = 19
 CMD_WIDTH = 23
+LOG_ARRAYS = ("time_s", "state", "reference", "command", "barrier", "active", "flags", "filter_time_us", "obstacles")
+"""The arrays of a saved log, beside its JSON ``meta``."""
 
 
 @njit(cache=True)
@@ -88,16 +90,29 @@ class FlightLog:
     def save(self, path: str | Path) -> Path:
         """Write atomically (temporary file, then rename), so a crash never leaves half a file."""
         path = Path(path)
-        arrays = {name: getattr(self, name) for name in
-                  ("time_s", "state", "reference", "command", "barrier", "active", "flags",
-                   "filter_time_us", "obstacles")}
+        arrays = {name: getattr(self, name) for name in LOG_ARRAYS}
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
             np.savez_compressed(fh, meta=np.array(json.dumps(self.meta, allow_nan=False)), **arrays)
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> FlightLog:
-        with np.load(path, allow_pickle=False) as data:
-            fields = {k: data[k] for k in data.files if k != "meta"}
-            return cls(meta=json.loads(str(data["meta"])), **fields)
+        """Read a log written by ``save``; ValueError naming the file if it is not one."""
+        try:
+            data = np.load(path, allow_pickle=False)
+        except ValueError as exc:  # neither .npy nor .npz (numpy would need pickle to read it)
+            raise ValueError(f"{path}: not a quadcbf flight log ({exc})") from None
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ValueError(f"{path}: not a quadcbf flight log (a single .npy array, not an .npz archive)")
+        with data:
+            missing = [name for name in ("meta", *LOG_ARRAYS) if name not in data.files]
+            if missing:
+                raise ValueError(f"{path}: not a quadcbf flight log (missing arrays: {', '.join(missing)})")
+            try:
+                meta = json.loads(str(data["meta"]))
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{path}: not a quadcbf flight log (meta is not JSON: {exc})") from None
+            if not isinstance(meta, dict):
+                raise ValueError(f"{path}: not a quadcbf flight log (meta is not a JSON object)")
+            return cls(meta=meta, **{name: data[name] for name in LOG_ARRAYS})
 
