@@ -71,7 +71,7 @@ def test_a_diverging_flight_is_an_error_with_exit_1(tmp_path, monkeypatch):
                     'kind = "minsnap"\nwaypoints = [[0, 0, 1], [4, 0, 1]]\nspeed = 1.0\n')
     result = CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path / "out" / "slow"), "--json"])
     assert result.exit_code == 1, result.output
-    assert re.search(r"^error: .*slow\.toml: the flight diverged at t = \d", result.stderr)
+    assert re.search(r"^error: .*slow\.toml: the flight diverged at t = \d", result.stderr, re.M)
     assert "Traceback" not in result.output and "NaN" not in result.output
     assert not (tmp_path / "out").exists()  # the directories made for the flight are gone again
     kept = tmp_path / "kept"
@@ -88,6 +88,84 @@ def test_huge_gains_are_refused_before_flying(tmp_path):
     result = CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path / "out")])
     assert result.exit_code == 2 and "Traceback" not in result.output
     assert "gain.toml: controller.k_position: must be between 0 and 10000, got 1e+300" in result.stderr
+
+
+FLIP = ('name = "flip"\nduration = 1.0\n[initial]\nattitude_rpy_deg = [179, 0, 0]\n'
+        '[trajectory]\nkind = "hover"\nposition = [0, 0, 1]\n')
+HOVER = 'name = "hover"\nduration = 0.5\n[trajectory]\nkind = "hover"\nposition = [0, 0, 1]\n'
+
+
+def test_a_lost_mission_warns_on_stderr_and_still_exits_0(tmp_path, monkeypatch):
+    """Starting upside down (179 deg roll) the vehicle falls: run (also with --json) and animate say so."""
+    import quadcbf.cli
+    import quadcbf.reporting.animation
+
+    monkeypatch.setattr(quadcbf.cli, "_kernels_cached", lambda: True)  # no compile notice on stderr
+    path = tmp_path / "flip.toml"
+    path.write_text(FLIP)
+    result = CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path / "out"), "--json"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["max_tilt_deg"] > 90  # stdout stays pure JSON
+    assert re.fullmatch(r"warning: the vehicle did not track the mission \(final position error \d+\.\d\d m > 1 m; "
+                        r"max tilt 179\.0 deg > 90 deg\)\n", result.stderr), result.stderr
+    monkeypatch.setattr(quadcbf.reporting.animation, "animate_flight", lambda log, out: [out])
+    shown = CliRunner().invoke(main, ["animate", str(path), "--out", str(tmp_path / "anim")])
+    assert shown.exit_code == 0, shown.output
+    assert shown.stderr.startswith("warning: the vehicle did not track the mission (")
+    steady = CliRunner().invoke(main, ["run", "sec6_two_spheres", "--out", str(tmp_path / "ok")])
+    assert steady.exit_code == 0 and "warning" not in steady.stderr
+
+
+def test_tracking_warning_thresholds():
+    from quadcbf.cli import _tracking_warning
+
+    assert _tracking_warning({"final_position_error_m": 1.0, "max_tilt_deg": 90.0}) is None
+    assert _tracking_warning({"final_position_error_m": 1.5, "max_tilt_deg": 30.0}) == (
+        "warning: the vehicle did not track the mission (final position error 1.50 m > 1 m)")
+    assert _tracking_warning({"final_position_error_m": 0.1, "max_tilt_deg": 95.0}) == (
+        "warning: the vehicle did not track the mission (max tilt 95.0 deg > 90 deg)")
+
+
+def test_a_missing_kernel_cache_is_announced_before_flying(tmp_path, monkeypatch):
+    import quadcbf.cli
+
+    path = tmp_path / "hover.toml"
+    path.write_text(HOVER)
+    monkeypatch.setattr(quadcbf.cli, "_kernels_cached", lambda: False)
+    cold = CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path / "a")])
+    assert cold.exit_code == 0, cold.output
+    assert cold.stderr == "compiling the flight kernels once (about 40 s; cached afterwards)\n"
+    monkeypatch.setattr(quadcbf.cli, "_kernels_cached", lambda: True)
+    warm = CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path / "b")])
+    assert warm.exit_code == 0 and warm.stderr == ""
+
+
+def test_the_kernel_cache_check_finds_the_compiled_loop(tmp_path):
+    from quadcbf.cli import _kernels_cached
+
+    path = tmp_path / "hover.toml"
+    path.write_text(HOVER)
+    assert CliRunner().invoke(main, ["run", str(path), "--out", str(tmp_path)]).exit_code == 0
+    assert _kernels_cached()  # numba wrote the loop's index when it compiled (or it was there already)
+
+
+def test_option_values_click_refuses_print_its_error_with_usage(tmp_path, no_flying):
+    bad_filter = CliRunner().invoke(main, ["run", "sec6_two_spheres", "--filter", "cbf"])
+    assert bad_filter.exit_code == 2
+    assert re.match(r"Usage: \S+ run \[OPTIONS\] SCENARIO\n", bad_filter.stderr)
+    assert "Error: Invalid value for '--filter'" in bad_filter.stderr
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    out_file = CliRunner().invoke(main, ["run", "sec6_two_spheres", "--out", str(a_file)])
+    assert out_file.exit_code == 2 and "Error: Invalid value for '--out'" in out_file.stderr
+
+
+def test_help_shows_every_command_description_whole():
+    listing = CliRunner().invoke(main, ["--help"]).output
+    for name, command in main.commands.items():
+        text = command.get_short_help_str(limit=45)
+        assert not text.endswith("...") and len(text) <= 45, name
+        assert f"{name:<10} {text}" in listing, name
 
 
 @pytest.fixture

@@ -1,8 +1,15 @@
 """The quadcbf command line: run one scenario, reproduce the paper, animate, benchmark.
 
 Exit codes: 0 done; 2 bad input (a scenario file, an option, an output directory that cannot be
-written), reported before anything flies; 1 a flight that diverged (FlightDivergedError). Errors are
-one line on stderr, ``error: ...``, without a traceback.
+written), reported before anything flies; 1 a flight that diverged (FlightDivergedError). Errors go to
+stderr without a traceback: a scenario file's as one line ``error: file: key: reason``, an unusable
+output directory or a bad ``--filters`` list as one line ``error: --option: reason``, a diverged flight
+as one line ``error: file: the flight diverged at ...``; an option value click itself refuses (an unknown
+``--filter`` or ``--solver``, ``--out`` naming a file) as click's ``Error: Invalid value for ...`` after
+the command's usage line.
+
+A flight that flies but loses its mission (final position error above 1 m, or tilted past 90 deg)
+still exits 0, with a one-line ``warning: ...`` on stderr after its metrics.
 """
 
 from __future__ import annotations
@@ -17,6 +24,12 @@ from typing import NoReturn
 import click
 
 from quadcbf.safety.config import FILTERS, SOLVERS
+
+LOST_POSITION_ERROR_M = 1.0
+"""A final position error above this means the vehicle did not track the mission."""
+LOST_TILT_DEG = 90.0
+"""So does tilting past this (upside down), at any time of the flight."""
+COMPILE_NOTICE = "compiling the flight kernels once (about 40 s; cached afterwards)"
 
 
 def _fail(message: str, code: int = 2) -> NoReturn:
@@ -65,11 +78,46 @@ def _remove_empty(out_dir: Path, created: Path | None) -> None:
             return
 
 
+def _kernels_cached() -> bool:
+    """Whether numba's on-disk cache holds the flight loop (its index file exists): a cheap file check."""
+    from quadcbf.simulation import loop
+
+    try:  # where numba itself caches the loop (beside the source, or NUMBA_CACHE_DIR, or a user cache)
+        return Path(loop.fly._cache._cache_file._index_path).is_file()
+    except AttributeError:  # another numba version: the usual place, beside the source
+        return any((Path(loop.__file__).parent / "__pycache__").glob("loop.fly-*.nbi"))
+
+
+def _compile_notice() -> None:
+    """Before a process's first flight: say so on stderr if the flight kernels still have to compile."""
+    if not _kernels_cached():
+        click.echo(COMPILE_NOTICE, err=True)
+
+
+def _tracking_warning(metrics: dict) -> str | None:
+    """A one-line warning when the numbers show that the vehicle lost the mission, else None."""
+    signs = []
+    if metrics["final_position_error_m"] > LOST_POSITION_ERROR_M:
+        signs.append(f"final position error {metrics['final_position_error_m']:.2f} m > {LOST_POSITION_ERROR_M:g} m")
+    if metrics["max_tilt_deg"] > LOST_TILT_DEG:
+        signs.append(f"max tilt {metrics['max_tilt_deg']:.1f} deg > {LOST_TILT_DEG:g} deg")
+    if not signs:
+        return None
+    return f"warning: the vehicle did not track the mission ({'; '.join(signs)})"
+
+
+def _warn_if_lost(metrics: dict) -> None:
+    warning = _tracking_warning(metrics)
+    if warning:
+        click.echo(warning, err=True)
+
+
 def _fly(scenario, filter_name: str | None = None, solver: str | None = None, *, out_dir: Path,
          created: Path | None):
     """simulate(), with a diverged flight reported as an error (exit 1) and no empty output left."""
     from quadcbf.simulation.runner import FlightDivergedError, simulate
 
+    _compile_notice()
     try:
         return simulate(scenario, filter_name, solver)
     except FlightDivergedError as err:
@@ -111,7 +159,7 @@ def main() -> None:
     """Safe quadrotor flight: Iris dynamics, SE(3) control, minimum-snap, C3BF safety filters."""
 
 
-@main.command()
+@main.command(short_help="Fly one scenario and report its metrics.")
 @click.argument("scenario")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Directory for flight.npz and metrics.json (default runs/<scenario>/<filter>).")
@@ -137,9 +185,10 @@ def run(scenario: str, out_dir: Path | None, filter_name: str | None, solver: st
     else:
         click.echo(_summary(metrics))
         click.echo(f"written to {out_dir}")
+    _warn_if_lost(metrics)
 
 
-@main.command()
+@main.command(short_help="Write an animation of a scenario's flight.")
 @click.argument("scenario")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Directory for animation.gif (and .mp4) (default runs/<scenario>/<filter>).")
@@ -148,6 +197,7 @@ def run(scenario: str, out_dir: Path | None, filter_name: str | None, solver: st
 def animate(scenario: str, out_dir: Path | None, filter_name: str | None) -> None:
     """Write an animation of SCENARIO's flight (GIF, and MP4 when an ffmpeg writer exists)."""
     from quadcbf.reporting.animation import animate_flight
+    from quadcbf.simulation.metrics import flight_metrics
 
     sc = _load(scenario)
     out_dir = out_dir or Path("runs") / sc.name / (filter_name or sc.safety.filter)
@@ -155,9 +205,10 @@ def animate(scenario: str, out_dir: Path | None, filter_name: str | None) -> Non
     log = _fly(sc, filter_name, out_dir=out_dir, created=created)
     for path in animate_flight(log, out_dir / "animation.gif"):
         click.echo(f"wrote {path}")
+    _warn_if_lost(flight_metrics(log))
 
 
-@main.command()
+@main.command(short_help="Reproduce the seed paper's tables and plots.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("paper_out"),
               show_default=True, help="Directory for report.html, results.json, the tables and one folder per flight.")
 @click.option("--filters", default="none,c3bf", show_default=True,
@@ -181,6 +232,7 @@ def paper(out_dir: Path, filters: str, no_video: bool) -> None:
     if unknown:
         _fail(f"--filters: unknown filter(s) {', '.join(unknown)}; choose from {', '.join(FILTERS)}")
     created = _prepare_out(out_dir)
+    _compile_notice()
     start = time.perf_counter()
     with tqdm(total=len(PAPER_SCENARIOS) * len(names), unit="flight", file=sys.stderr) as bar:
         started = [0]
@@ -202,7 +254,7 @@ def paper(out_dir: Path, filters: str, no_video: bool) -> None:
                f"in {time.perf_counter() - start:.1f} s")
 
 
-@main.command()
+@main.command(short_help="Benchmark flights, filters, min-snap, peers.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 @click.option("--quick", is_flag=True, help="Few repeats, short flights: a smoke test.")
 def bench(as_json: bool, quick: bool) -> None:
@@ -217,6 +269,7 @@ def bench(as_json: bool, quick: bool) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             run_paper(tmp)
 
+    _compile_notice()
     results = run_benchmarks(quick=quick, paper_command=None if quick else paper_command)
     click.echo(json.dumps(results, indent=2) if as_json else format_table(results))
 
