@@ -29,7 +29,8 @@ from quadcbf.vehicle import VehicleArrays
 
 @dataclass
 class FilterOutcome:
-    """Per-call record: barrier values and active rows per obstacle, flags (kernel.FLAG_*), slack."""
+    """Per-call record: barrier values (m,) and active rows (m,) per obstacle, flags (kernel.N_FLAGS,)
+    at kernel.FLAG_*, QP slack (see SafetyFilter)."""
 
     barrier: np.ndarray
     active: np.ndarray
@@ -38,12 +39,41 @@ class FilterOutcome:
 
 
 class SafetyFilter(Protocol):
-    """Filters a nominal command: commanded velocity (m/s, world) or rotor thrusts (N)."""
+    """Filters a nominal command: commanded velocity (m/s, world) or rotor thrusts (N).
+
+    The contract of a plug-in filter, ``simulate(scenario, safety_filter=obj)``:
+
+    - ``rotor_level`` (bool): False filters the commanded velocity, before the SE(3) law; True
+      filters the four rotor thrusts the law computed. ``name`` (optional str): the filter's name in
+      the log and the metrics (else its class name).
+    - Called once per control tick, in time order, so it may keep state (use a fresh object per
+      flight then), with copies it may modify:
+      ``t`` the tick's time (s from the start of the flight); ``x`` the state, 22 floats
+      (dynamics/state.py): position (0:3, m, world ENU), velocity (3:6, m/s, world), rotation
+      body->world row-major (6:15), body rates (15:18, rad/s, body FLU), rotor speeds (18:22, rad/s);
+      ``nominal`` the command to filter: the nominal velocity (3,) m/s, world, or the nominal rotor
+      thrusts (4,) N in the vehicle's rotor order (the columns of ``Vehicle.allocation``);
+      ``a_d`` the reference acceleration (3,) m/s^2, world (the velocity loop is
+      v' = a_d + (k_v/m)(u - v), which the built-in C3BF uses).
+    - Returns ``(command, outcome)``: ``command`` finite, the same shape as ``nominal``; ``outcome``
+      None (nothing to report) or a ``FilterOutcome`` whose ``barrier`` (m,) and ``active`` (m,) have
+      one entry per scenario obstacle (barrier value h, and whether its row constrained the command),
+      ``flags`` (kernel.N_FLAGS,) 0/1 at kernel.FLAG_CHANGED (command changed; the loop sets it from
+      the commands, whatever the filter writes), FLAG_INFEASIBLE (no command met every row exactly),
+      FLAG_TIE_BREAK (a deadlock was broken) and FLAG_INSIDE (the vehicle is inside a safe radius),
+      and ``slack`` the QP slack (0 if none). Flags the filter does not set count as 0 in the metrics.
+    - It gets no obstacles: it must hold them itself (e.g. ``scenario.obstacles``, or
+      ``obstacles.pack(scenario.obstacles)`` for the packed rows), and the scenario's [safety]
+      settings do not apply to it.
+
+    A wrong shape, a non-finite command or a return value that is not such a pair stops the flight
+    with a ValueError naming the filter (simulation/plugin_loop.py checks every call).
+    """
 
     rotor_level: bool
 
     def __call__(self, t: float, x: np.ndarray, nominal: np.ndarray,
-                 a_d: np.ndarray) -> tuple[np.ndarray, FilterOutcome]: ...
+                 a_d: np.ndarray) -> tuple[np.ndarray, FilterOutcome | None]: ...
 
 
 KIND_NAMES = {kind: name for name, kind in FILTER_KINDS.items()}

@@ -39,7 +39,8 @@ class FlightLog:
     time_s (n,); state (n, 22) (see dynamics/state.py); reference (n, 18) (control/geometric.py);
     command (n, CMD_WIDTH): rotor speed command (rad/s), rotor thrusts applied (N), collective (N),
     moments (N m), nominal and commanded velocity (m/s), QP slack, and the nominal controller's rotor
-    thrusts (N) before a rotor-level filter (equal to the applied ones otherwise); barrier (n, m) h per obstacle;
+    thrusts (N) before a rotor-level filter (equal to the applied ones otherwise); barrier (n, m) h per obstacle
+    (NaN without a filter, and at ticks where a plug-in filter returned no outcome);
     active (n, m) rows active at the solution; flags (n, 4) changed/infeasible/tie-break/inside;
     filter_time_us (n,) wall time of each filter call. ``meta`` holds names and settings.
     """

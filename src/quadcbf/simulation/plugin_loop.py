@@ -3,6 +3,12 @@
 Used for any solver that is not compiled (OSQP), a user's own filter, or another physics
 engine. It calls the compiled controller kernels, so with the built-in filter and back-end it
 reproduces the compiled loop (tests check this to round-off).
+
+A filter's object and every value it returns are checked against the contract of
+safety.filters.SafetyFilter, so a broken filter stops the flight with an error naming the filter and
+what is wrong, not with a traceback from deep inside the loop. The loop itself marks FLAG_CHANGED
+from the commands (|command - nominal| > 1e-12, as the built-in filters do), so every filter's
+``filter_active_fraction`` means the same.
 """
 
 from __future__ import annotations
@@ -16,9 +22,79 @@ from quadcbf.control.geometric import REF_ACC, control_step, nominal_velocity
 from quadcbf.dynamics.backend import EmbeddedBackend, PhysicsBackend
 from quadcbf.dynamics.rigid_body import rk4_step
 from quadcbf.safety.filters import SafetyFilter
+from quadcbf.safety.kernel import FLAG_CHANGED, N_FLAGS
 from quadcbf.simulation.log import write_command
 from quadcbf.simulation.loop import state_is_sane
 from quadcbf.vehicle import VehicleArrays
+
+CHANGED_TOL = 1e-12
+"""A command differing from the nominal by more than this (any entry) counts as changed (kernel.mark_outcome)."""
+
+
+def filter_label(safety_filter: SafetyFilter) -> str:
+    """A plug-in filter's name in logs, metrics and errors: its ``name`` attribute, else what it is."""
+    name = getattr(safety_filter, "name", None)
+    if isinstance(name, str) and name:
+        return name
+    return type(safety_filter).__name__
+
+
+def check_filter(safety_filter: SafetyFilter) -> None:
+    """TypeError unless the object can be a filter: an instance, callable, with a boolean ``rotor_level``."""
+    if isinstance(safety_filter, type):
+        raise TypeError(f"safety filter {safety_filter.__name__!r} is a class; pass an instance of it")
+    label = filter_label(safety_filter)
+    problems = []
+    if not hasattr(safety_filter, "rotor_level"):
+        problems.append("has no rotor_level attribute (False: it filters the commanded velocity, m/s; "
+                        "True: the four rotor thrusts, N)")
+    elif not isinstance(safety_filter.rotor_level, (bool, np.bool_)):
+        problems.append(f"has rotor_level = {safety_filter.rotor_level!r}; it must be True or False")
+    if not callable(safety_filter):
+        problems.append("is not callable (it needs a method __call__(self, t, x, nominal, a_d) returning "
+                        "(command, outcome))")
+    if problems:
+        raise TypeError(f"safety filter {label!r} " + " and ".join(problems) + "; see quadcbf.safety.filters."
+                        "SafetyFilter")
+
+
+def checked_result(result, label: str, t: float, nominal: np.ndarray, m: int):
+    """The filter's (command as floats, outcome), or ValueError naming the filter, the time and the problem."""
+    what = "rotor thrusts (4,) N" if nominal.shape == (4,) else "commanded velocity (3,) m/s"
+    where = f"safety filter {label!r} at t = {t:.3f} s"
+    if not isinstance(result, (tuple, list)) or len(result) != 2:
+        raise ValueError(f"{where} returned {type(result).__name__} {_short(result)}; it must return a pair "
+                         f"(command, outcome): the {what} and None or a FilterOutcome")
+    command, outcome = result
+    try:
+        command = np.ascontiguousarray(command, dtype=float)  # the compiled kernels take contiguous floats
+    except (TypeError, ValueError):
+        raise ValueError(f"{where} returned a command that is not numbers: {_short(command)}; expected the "
+                         f"{what}") from None
+    if command.shape != nominal.shape:
+        raise ValueError(f"{where} returned a command of shape {command.shape}; expected the {what}")
+    if not np.all(np.isfinite(command)):
+        raise ValueError(f"{where} returned a non-finite command {command.tolist()} (the {what})")
+    if outcome is not None:
+        expected = {"barrier": (m,), "active": (m,), "flags": (N_FLAGS,)}
+        for attr, shape in expected.items():
+            if not hasattr(outcome, attr):
+                raise ValueError(f"{where} returned an outcome without {attr!r}; it must be None or a "
+                                 f"FilterOutcome (barrier {(m,)}, active {(m,)} for the {m} obstacles, "
+                                 f"flags {(N_FLAGS,)})")
+            got = np.shape(getattr(outcome, attr))
+            if got != shape:
+                raise ValueError(f"{where} returned outcome.{attr} of shape {got}; expected {shape} "
+                                 f"(barrier and active: one per obstacle, {m}; flags: kernel.N_FLAGS = {N_FLAGS})")
+        slack = getattr(outcome, "slack", 0.0)
+        if not (np.ndim(slack) == 0 and np.isfinite(slack)):
+            raise ValueError(f"{where} returned outcome.slack = {_short(slack)}; expected a finite number")
+    return command, outcome
+
+
+def _short(value, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def warm_up(x0: np.ndarray, ref_table: np.ndarray, dt_phys: float, veh: VehicleArrays, gains: np.ndarray,
@@ -44,39 +120,50 @@ def fly_plugins(x0: np.ndarray, ref_table: np.ndarray, dt_control: float, subste
     """Fly like ``loop.fly``; returns (filter time per tick in us, diverged tick or -1, loop seconds, final state).
 
     The loop seconds are timed after ``warm_up``, so they leave out the compiled kernels' one-off load;
-    a filter's own first call (OSQP's set-up, say) is part of the flight.
+    a filter's own first call (OSQP's set-up, say) is part of the flight. ValueError (``checked_result``)
+    for a filter's return value that breaks the SafetyFilter contract.
     """
     time_us = np.zeros(ref_table.shape[0])
     dt_phys = dt_control / substeps
     warm_up(x0, ref_table, dt_phys, veh, gains, backend, np.zeros_like(command_log[0]))
+    label = filter_label(safety_filter) if safety_filter is not None else ""
+    m = barrier_log.shape[1]
     start_loop = time.perf_counter()
     backend.reset(x0)
     x = backend.state
     for k in range(ref_table.shape[0]):
         t = k * dt_control
         ref = ref_table[k]
+        a_d = ref[REF_ACC:REF_ACC + 3]
         state_log[k] = x
         v_nom = nominal_velocity(x, ref, gains)
         v_cmd, slack, outcome = v_nom, 0.0, None
         if safety_filter is not None and not safety_filter.rotor_level:
+            x_in, v_in, a_in = x.copy(), v_nom.copy(), a_d.copy()  # the filter may edit its inputs
             start = time.perf_counter()
-            v_cmd, outcome = safety_filter(t, x, v_nom, ref[REF_ACC:REF_ACC + 3])
+            result = safety_filter(t, x_in, v_in, a_in)
             time_us[k] = (time.perf_counter() - start) * 1e6
-        rotor_cmd, thrusts, f, M = control_step(x, ref, np.asarray(v_cmd, dtype=float), gains, veh)
-        thrusts_nom = thrusts.copy()  # a filter may edit its input in place
+            v_cmd, outcome = checked_result(result, label, t, v_nom, m)
+        rotor_cmd, thrusts, f, M = control_step(x, ref, v_cmd, gains, veh)
+        thrusts_nom = thrusts.copy()
         if safety_filter is not None and safety_filter.rotor_level:
+            x_in, a_in = x.copy(), a_d.copy()
             start = time.perf_counter()
-            thrusts, outcome = safety_filter(t, x, thrusts, ref[REF_ACC:REF_ACC + 3])
+            result = safety_filter(t, x_in, thrusts, a_in)
             time_us[k] = (time.perf_counter() - start) * 1e6
-            thrusts = np.asarray(thrusts, dtype=float)
+            thrusts, outcome = checked_result(result, label, t, thrusts_nom, m)
             rotor_cmd = thrusts_to_rotor_speeds(thrusts, veh)
             wrench = veh.allocation @ thrusts
             f, M = wrench[0], wrench[1:4]
         if outcome is not None:
-            barrier_log[k], active_log[k], flags_log[k], slack = (outcome.barrier, outcome.active,
-                                                                  outcome.flags, outcome.slack)
-        write_command(command_log[k], rotor_cmd, thrusts, f, np.asarray(M), v_nom, np.asarray(v_cmd, dtype=float),
-                      slack, thrusts_nom)
+            barrier_log[k], active_log[k], flags_log[k] = outcome.barrier, outcome.active, outcome.flags
+            slack = float(getattr(outcome, "slack", 0.0))
+        elif safety_filter is not None:
+            barrier_log[k] = np.nan  # not reported (0 would read as "on the boundary")
+        if safety_filter is not None:
+            changed = thrusts - thrusts_nom if safety_filter.rotor_level else v_cmd - v_nom
+            flags_log[k, FLAG_CHANGED] = 1.0 if np.max(np.abs(changed)) > CHANGED_TOL else 0.0
+        write_command(command_log[k], rotor_cmd, thrusts, f, np.asarray(M), v_nom, v_cmd, slack, thrusts_nom)
         for _ in range(substeps):
             x = backend.step(rotor_cmd, dt_phys)
         x = np.asarray(x, dtype=float)

@@ -25,7 +25,7 @@ from quadcbf.scenarios.model import Scenario
 from quadcbf.simulation.clock import cycles_per_second
 from quadcbf.simulation.log import CMD_WIDTH, FlightLog
 from quadcbf.simulation.loop import DIVERGED_BODY_RATE_RAD_S, DIVERGED_SPEED_M_S, fly, state_is_sane
-from quadcbf.simulation.plugin_loop import fly_plugins
+from quadcbf.simulation.plugin_loop import check_filter, filter_label, fly_plugins
 
 
 class FlightDivergedError(RuntimeError):
@@ -48,14 +48,6 @@ def state_problem(x: np.ndarray) -> str:
     if speed > DIVERGED_SPEED_M_S:
         return f"speed {speed:.3g} m/s, above the {DIVERGED_SPEED_M_S:g} m/s no multirotor reaches"
     return f"body rate {rate:.3g} rad/s, above {DIVERGED_BODY_RATE_RAD_S:g} rad/s"
-
-
-def filter_label(safety_filter: SafetyFilter) -> str:
-    """A plug-in filter's name in logs and metrics: its ``name`` attribute, else what it is."""
-    name = getattr(safety_filter, "name", None)
-    if isinstance(name, str) and name:
-        return name
-    return type(safety_filter).__name__
 
 
 def filter_params(safety: SafetyConfig, vehicle_radius_m: float) -> FilterParams:
@@ -103,13 +95,17 @@ def simulate(scenario: Scenario, filter_name: str | None = None, solver: str | N
 
     The compiled loop runs when everything is built in and the solver is "active-set"; a
     user's ``safety_filter`` or ``backend``, or the "osqp" solver, run the Python loop. A user's
-    filter is logged under its ``name`` attribute (else its class name). Raises ValueError for a
-    flight too long to log or inputs that are not finite, FlightDivergedError if the flight diverges.
+    filter is logged under its ``name`` attribute (else its class name); its contract is the
+    SafetyFilter docstring (safety/filters.py). Raises ValueError for a flight too long to log, inputs
+    that are not finite or a filter's return value that breaks the contract, TypeError for an object
+    that cannot be a filter, FlightDivergedError if the flight diverges.
 
     meta["wall_time_s"] is the loop call, including numba's one-off dispatch and cache load on a
     process's first flight; meta["loop_time_s"] is the flight loop alone (compiled: the cycle counter
     from its first to its last tick; Python: after a warm-up call of each compiled kernel).
     """
+    if safety_filter is not None:
+        check_filter(safety_filter)
     scenario = with_filter(scenario, filter_name, solver)
     too_big = flight_size_problem(scenario.duration_s, scenario.control_hz, scenario.physics_hz)
     if too_big:
