@@ -30,6 +30,9 @@ MAX_GAIN = 1e4
 desired force and moments overflow long before any rotor could follow them."""
 MAX_MOTOR_TIME_CONSTANT_S = 10.0
 """Rotor-speed lag: real motors respond in tens of milliseconds; 10 s is hundreds of times that."""
+MAX_OFFSET_L_M = 1.0
+"""Offset l of the rotor-level filter's point q = p + l R e3: 1 m is several times any multirotor's size;
+the campaign already tips the Iris over at 0.1-0.3 m (safety/config.py)."""
 MAX_KAPPA_PER_S = 1e3
 """CBF class-K gain kappa (1/s): 1000 times the default; h may then shrink e-fold per millisecond, faster
 than a 500 Hz filter samples, so h' + kappa h >= 0 hardly slows the approach any more."""

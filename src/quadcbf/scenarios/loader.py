@@ -191,7 +191,7 @@ def _safety(t: Table) -> SafetyConfig:
     if t.has("v_max"):
         kwargs["v_max_m_s"] = t.number("v_max", positive=True, within=(0.0, limits.MAX_SPEED_M_S), unit="m/s")
     if t.has("offset_l"):
-        kwargs["offset_l_m"] = t.number("offset_l", positive=True)
+        kwargs["offset_l_m"] = t.number("offset_l", positive=True, within=(0.0, limits.MAX_OFFSET_L_M), unit="m")
     if t.has("margin"):
         kwargs["margin_m"] = t.number("margin", nonnegative=True, within=(0.0, limits.MAX_LENGTH_M), unit="m")
     with reraise_as(t.source, t.prefix):
