@@ -191,6 +191,23 @@ def test_velocity_filter_properties(seed):
         np.testing.assert_array_equal(outcome_o.flags, flags)
 
 
+def agreement(solves):
+    """Tally (command, outcome, OSQP command, OSQP outcome, OSQP converged) tuples: returns (problems the
+    active-set solver relaxed, converged OSQP answers off by more than SOLVER_TOL or with other flags,
+    OSQP solves that did not converge, worst difference when converged)."""
+    infeasible = disagree = not_converged = 0
+    worst = 0.0
+    for cmd, outcome, cmd_o, outcome_o, converged in solves:
+        infeasible += int(outcome.flags[FLAG_INFEASIBLE])
+        if converged:
+            err = float(np.max(np.abs(cmd - cmd_o)))
+            worst = max(worst, err)
+            disagree += int(err > SOLVER_TOL or not np.array_equal(outcome.flags, outcome_o.flags))
+        else:
+            not_converged += 1
+    return infeasible, disagree, not_converged, worst
+
+
 def test_osqp_agreement_rate_on_a_fixed_corpus():
     """Both solvers on 1500 seeded problems (feasible and infeasible): agreement to 1e-6 except where OSQP
     itself reports non-convergence (OsqpSolver.converged False, a documented ADMM limitation).
@@ -198,18 +215,13 @@ def test_osqp_agreement_rate_on_a_fixed_corpus():
     Measured (seeds 0-1499): 1500/1500 converged and agree to ~1e-13; on seeds 2000-9999 7 of 8000 (0.09%)
     did not converge (6 relaxed problems, 1 feasible problem OSQP declared infeasible, off by 0.27 m/s).
     """
-    disagree, not_converged, infeasible, worst = 0, 0, 0, 0.0
-    for seed in range(1500):
-        fp, packed, x, v_nom, a_d, t = random_velocity_problem(seed)
-        _, _, out = run_velocity(fp, packed, x, v_nom, a_d, t)
-        (u, outcome), (u_o, outcome_o) = out["active-set"], out["osqp"]
-        infeasible += int(outcome.flags[FLAG_INFEASIBLE])
-        err = float(np.max(np.abs(u - u_o)))
-        if out["osqp-converged"]:
-            worst = max(worst, err)
-            disagree += int(err > SOLVER_TOL or not np.array_equal(outcome.flags, outcome_o.flags))
-        else:
-            not_converged += 1
+    def solves():
+        for seed in range(1500):
+            fp, packed, x, v_nom, a_d, t = random_velocity_problem(seed)
+            _, _, out = run_velocity(fp, packed, x, v_nom, a_d, t)
+            yield (*out["active-set"], *out["osqp"], out["osqp-converged"])
+
+    infeasible, disagree, not_converged, worst = agreement(solves())
     print(f"\nOSQP vs active-set on 1500 problems ({infeasible} infeasible): worst |du| {worst:.2e} m/s when "
           f"converged, {not_converged} not converged")
     assert infeasible > 50  # the corpus exercises the relaxed problem
@@ -396,19 +408,14 @@ def test_osqp_rotor_agreement_rate_on_a_fixed_corpus():
     """Rotor level, 600 seeded problems (a third with hard cases): OSQP agrees with the active-set solver
     to 1e-6 N whenever it converges, and converges on nearly all (the property test above skips the
     rare non-converged solves; this bounds how many there are)."""
-    disagree, not_converged, infeasible, worst = 0, 0, 0, 0.0
-    for seed in range(600):
-        fp, packed, x, f_nom = random_rotor_problem(seed, hard=seed % 3 == 0)
-        f, outcome = make_filter(fp, packed, VEH, K_V, "active-set")(0.0, x, f_nom, np.zeros(3))
-        osqp_filter = make_filter(fp, packed, VEH, K_V, "osqp")
-        f_o, outcome_o = osqp_filter(0.0, x, f_nom, np.zeros(3))
-        infeasible += int(outcome.flags[FLAG_INFEASIBLE])
-        if osqp_filter.solver.converged:
-            err = float(np.max(np.abs(f - f_o)))
-            worst = max(worst, err)
-            disagree += int(err > SOLVER_TOL or not np.array_equal(outcome.flags, outcome_o.flags))
-        else:
-            not_converged += 1
+    def solves():
+        for seed in range(600):
+            fp, packed, x, f_nom = random_rotor_problem(seed, hard=seed % 3 == 0)
+            exact = make_filter(fp, packed, VEH, K_V, "active-set")(0.0, x, f_nom, np.zeros(3))
+            osqp_filter = make_filter(fp, packed, VEH, K_V, "osqp")
+            yield (*exact, *osqp_filter(0.0, x, f_nom, np.zeros(3)), osqp_filter.solver.converged)
+
+    infeasible, disagree, not_converged, worst = agreement(solves())
     print(f"\nrotor level, OSQP vs active-set on 600 problems ({infeasible} infeasible): worst |df| "
           f"{worst:.2e} N when converged, {not_converged} not converged")
     assert infeasible > 10
