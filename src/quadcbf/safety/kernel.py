@@ -33,6 +33,7 @@ TIE_BREAK_GAIN = 0.5
 TIE_BREAK_MAX_M_S = 1.0
 TIE_BREAK_RIGHT_MIN = 0.1  # |bias . right| below this: bias upwards instead (tie_break_direction)
 ACTIVE_TOL = 1e-7
+CHANGED_TOL = 1e-12  # a command differing from the nominal by more than this (any entry) counts as changed
 
 FLAG_CHANGED, FLAG_INFEASIBLE, FLAG_TIE_BREAK, FLAG_INSIDE = 0, 1, 2, 3
 N_FLAGS = 4
@@ -111,7 +112,7 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, safe_extra_m):
 def mark_outcome(G, b, w, w_nom, inside, status, tie, active_out, flags_out):
     for i in range(G.shape[0]):
         active_out[i] = G[i] @ w >= b[i] - ACTIVE_TOL
-    flags_out[FLAG_CHANGED] = 1.0 if np.max(np.abs(w - w_nom)) > 1e-12 else 0.0
+    flags_out[FLAG_CHANGED] = 1.0 if np.max(np.abs(w - w_nom)) > CHANGED_TOL else 0.0
     flags_out[FLAG_INFEASIBLE] = 1.0 if status != STATUS_SOLVED else 0.0  # relaxed, or the solver stopped
     flags_out[FLAG_TIE_BREAK] = 1.0 if tie else 0.0
     flags_out[FLAG_INSIDE] = 1.0 if np.any(inside) else 0.0

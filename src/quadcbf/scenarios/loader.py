@@ -22,7 +22,7 @@ from quadcbf.safety.geometry import surface_distance_m
 from quadcbf.safety.obstacles import Obstacle
 from quadcbf.scenarios import limits
 from quadcbf.scenarios.library import missing_hint, resolve_scenario
-from quadcbf.scenarios.model import Scenario
+from quadcbf.scenarios.model import Scenario, physics_substeps
 from quadcbf.scenarios.validation import ScenarioError, Table, fmt, reraise_as
 from quadcbf.trajectories.base import Trajectory
 from quadcbf.vehicle import PRESETS, Vehicle, preset
@@ -155,13 +155,11 @@ def _sim(t: Table) -> tuple[float, float]:
     rates = (limits.MIN_CONTROL_HZ, limits.MAX_PHYSICS_HZ)
     physics_hz = t.number("physics_hz", 500.0, positive=True, within=rates, unit="Hz")
     control_hz = t.number("control_hz", 500.0, positive=True, within=rates, unit="Hz")
-    ratio = physics_hz / control_hz
-    steps = round(ratio)
-    if steps < 1 or abs(ratio - steps) > 1e-9 * ratio:
+    if physics_substeps(physics_hz, control_hz) is None:
         raise t.error(
             "physics_hz",
             f"must be an integer multiple of sim.control_hz ({fmt(control_hz)}); got {fmt(physics_hz)} "
-            f"(ratio {ratio:.6g})",
+            f"(ratio {physics_hz / control_hz:.6g})",
         )
     return physics_hz, control_hz
 

@@ -15,7 +15,14 @@ from quadcbf.trajectories.base import Trajectory
 from quadcbf.vehicle import Vehicle
 
 RATE_RATIO_TOLERANCE = 1e-9
-"""Relative tolerance of "physics_hz is an integer multiple of control_hz" (the loader's too)."""
+"""Relative tolerance of "physics_hz is an integer multiple of control_hz"."""
+
+
+def physics_substeps(physics_hz: float, control_hz: float) -> int | None:
+    """Physics steps per control tick, or None when physics_hz is not an integer multiple of control_hz."""
+    ratio = physics_hz / control_hz
+    steps = round(ratio)
+    return None if steps < 1 or abs(ratio - steps) > RATE_RATIO_TOLERANCE * ratio else int(steps)
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,13 +57,17 @@ class Scenario:
             object.__setattr__(self, "gains", ControllerGains.scaled_for(self.vehicle))
         for name in ("duration_s", "vehicle_radius_m", "physics_hz", "control_hz"):
             self._positive(name)
-        ratio = self.physics_hz / self.control_hz
-        steps = round(ratio)
-        if steps < 1 or abs(ratio - steps) > RATE_RATIO_TOLERANCE * ratio:
+        if self.substeps is None:
+            ratio = self.physics_hz / self.control_hz
             raise ValueError(f"scenario {self.name!r}: physics_hz ({self.physics_hz:g}) must be an integer multiple "
                              f"of control_hz ({self.control_hz:g}); the ratio is {ratio:.6g}")
         for name in ("initial_position_m", "initial_attitude_rpy_deg", "initial_velocity_m_s"):
             object.__setattr__(self, name, self._vector(name))
+
+    @property
+    def substeps(self) -> int | None:
+        """Physics steps per control tick (None only while __post_init__ rejects the rates)."""
+        return physics_substeps(self.physics_hz, self.control_hz)
 
     def _positive(self, name: str) -> None:
         value = getattr(self, name)

@@ -22,13 +22,10 @@ from quadcbf.control.geometric import REF_ACC, control_step, nominal_velocity
 from quadcbf.dynamics.backend import EmbeddedBackend, PhysicsBackend
 from quadcbf.dynamics.rigid_body import rk4_step
 from quadcbf.safety.filters import SafetyFilter
-from quadcbf.safety.kernel import FLAG_CHANGED, N_FLAGS
+from quadcbf.safety.kernel import CHANGED_TOL, FLAG_CHANGED, N_FLAGS
 from quadcbf.simulation.log import write_command
 from quadcbf.simulation.loop import state_is_sane
 from quadcbf.vehicle import VehicleArrays
-
-CHANGED_TOL = 1e-12
-"""A command differing from the nominal by more than this (any entry) counts as changed (kernel.mark_outcome)."""
 
 
 def filter_label(safety_filter: SafetyFilter) -> str:

@@ -116,7 +116,7 @@ def simulate(scenario: Scenario, filter_name: str | None = None, solver: str | N
     _check_inputs(scenario, ref, x0)
     obstacles = pack(scenario.obstacles)
     n, m = len(times), len(scenario.obstacles)
-    substeps = int(round(scenario.physics_hz / scenario.control_hz))
+    substeps = scenario.substeps
     fp = filter_params(scenario.safety, scenario.vehicle_radius_m)
     if safety_filter is not None:
         label, level = filter_label(safety_filter), "rotor" if safety_filter.rotor_level else "velocity"
