@@ -8,6 +8,7 @@ built from the rotor geometry:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cache
 from typing import NamedTuple
 
 import numpy as np
@@ -133,8 +134,10 @@ class Vehicle:
         )
 
 
+@cache
 def iris() -> Vehicle:
     """The 3DR Iris exactly as the Pegasus Simulator defines it (its Iris vehicle and rotor parameters).
+    One shared instance (a Vehicle is immutable), validated once per process rather than per flight.
 
     The blade radius, 0.133 m, is that of the propellers in Pegasus's iris.usd model, whose hubs sit about
     0.25 m from the centre: the rotor tips reach ``envelope_radius_m`` = 0.388 m. The seed's 0.2 m vehicle
@@ -160,8 +163,9 @@ def iris() -> Vehicle:
     )
 
 
+@cache
 def crazyflie() -> Vehicle:
-    """Bitcraze Crazyflie 2.x, X configuration.
+    """Bitcraze Crazyflie 2.x, X configuration (one shared instance, as ``iris``).
 
     Numbers from RotorPy's parameter set (Folk et al., "RotorPy", 2023,
     rotorpy/vehicles/crazyflie_params.py, which cites Forster 2015, "System Identification of the

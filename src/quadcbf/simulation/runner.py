@@ -265,7 +265,7 @@ def prepare(scenario: Scenario, filter_name: str | None = None, solver: str | No
         inputs, work, buffers = flight_records(scenario, filtered=level is not None, streamed=streamed)
     _check_inputs(scenario, inputs.guide_data.table if streamed else buffers.reference, inputs.x0)
     builtin_filter = safety_filter is None and level is not None
-    meta = flight_meta(scenario, label, level, builtin_filter, compiled)
+    meta = flight_meta(scenario, label, level, builtin_filter, compiled, with_parameters=not streamed)
     meta.update({"backend": "embedded" if backend is None else backend_label(backend),
                  "contacts": bool(getattr(backend, "contacts", False))})
     stats = flight_stats(inputs, scenario.obstacles, meta, n_ticks) if streamed else log_mode_stats(inputs, n_ticks)
@@ -335,9 +335,11 @@ def finish(prep: PreparedFlight, diverged: int, loop_s: float, x_end: np.ndarray
                      estimate=buffers.estimate, wind=buffers.wind, obstacles_believed=prep.inputs.obstacles)
 
 
-def flight_meta(scenario: Scenario, label: str, level: str | None, builtin_filter: bool, compiled: bool) -> dict:
+def flight_meta(scenario: Scenario, label: str, level: str | None, builtin_filter: bool, compiled: bool,
+                with_parameters: bool = True) -> dict:
     """The log's settings: what flew, with which filter, in which world (plain JSON values); ``parameters``:
-    the scenario's (scenarios/parameters.py), for a report or a replay."""
+    the scenario's (scenarios/parameters.py), for a report or a replay, left out (None) when
+    ``with_parameters`` is False: a metrics-only flight has no log to carry them."""
     from quadcbf.scenarios.parameters import scenario_parameters
 
     world, sensing, plant = scenario.world, scenario.sensing, scenario.plant
@@ -375,7 +377,7 @@ def flight_meta(scenario: Scenario, label: str, level: str | None, builtin_filte
         "motor_time_constant_s": scenario.vehicle.motor_time_constant_s,
         "progress": scenario.progress.mode,
         "mission": "waypoints" if isinstance(scenario.trajectory, WaypointMission) else "trajectory",
-        "parameters": scenario_parameters(scenario),
+        "parameters": scenario_parameters(scenario) if with_parameters else None,
     }
 
 

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.linalg import solveh_banded
 
 from quadcbf.trajectories.base import REF_POS, REF_WIDTH, REF_YAW, Pieces, Reference, Trajectory
+from quadcbf.trajectories.horner import horner_derivatives
 
 DEGREE = 7
 N_COEFFS = DEGREE + 1
@@ -214,17 +215,7 @@ class MinimumSnap:
         ts = np.asarray(t, dtype=float)
         if ts.ndim != 1:
             raise ValueError(f"t must be a scalar or 1-D array, got shape {ts.shape}")
-        tc = np.clip(ts, 0.0, self.duration_s)
-        idx = np.clip(np.searchsorted(self.breaks_s, tc, side="right") - 1, 0, self.n_segments - 1)
-        tau = (tc - self.breaks_s[idx])[:, None, None]
-        C = self._horner[idx]  # (n, 5, 3, 8)
-        out = C[..., -1]
-        for k in range(N_COEFFS - 2, -1, -1):
-            out = out * tau + C[..., k]
-        outside = (ts < 0.0) | (ts > self.duration_s)
-        if np.any(outside):
-            out[outside, 1:, :] = 0.0
-        return out
+        return horner_derivatives(self._horner, self.breaks_s, np.ascontiguousarray(ts))
 
     def _derivatives_scalar(self, t: float) -> np.ndarray:
         """Same arithmetic as the array path (bit-identical results), without the array overhead."""
