@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -350,7 +351,7 @@ def test_cli_spec_errors_are_one_line_with_exit_2(tmp_path):
     assert CliRunner().invoke(main, ["campaign"]).exit_code == 2
 
 
-def test_cli_runs_reports_replays_and_resumes_from_the_folder(tmp_path):
+def test_cli_runs_reports_replays_and_resumes_from_the_folder(tmp_path, monkeypatch):
     spec_path = write_spec(tmp_path, {**SMALL, "fields": {"count": 2, "generator": "on-path"}})
     assert load_spec(spec_path).n_flights == 8
     out = tmp_path / "out"
@@ -379,6 +380,13 @@ def test_cli_runs_reports_replays_and_resumes_from_the_folder(tmp_path):
     assert report.exit_code == 0 and json.loads(report.stdout)[1]["n"] == 4
     empty = CliRunner().invoke(main, ["campaign-report", str(tmp_path)])
     assert empty.exit_code == 2 and "holds no campaign results" in empty.stderr
+    shutil.copytree(out, tmp_path / "random_fields")  # a folder named like a shipped spec, in the working directory
+    monkeypatch.chdir(tmp_path)
+    shadowed = CliRunner().invoke(main, ["campaign", "random_fields", "--json", "--workers", "1"])
+    assert shadowed.exit_code == 0, shadowed.output
+    assert json.loads(shadowed.stdout)["run"]["done_before"] == 8  # the folder's small campaign, not the shipped spec
+    assert "warning: random_fields is a campaign folder here" in shadowed.stderr
+    assert "random_fields.toml" in shadowed.stderr  # and how to get the shipped one
 
 
 def test_conditions_fly_as_one_axis_each_with_its_own_overrides_and_summarise_by_condition(tmp_path):

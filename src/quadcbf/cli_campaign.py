@@ -34,16 +34,23 @@ def _need_pyarrow() -> None:
 
 
 def _campaign_spec(spec: str):
-    """A spec file or shipped name, or a campaign folder (its recorded spec); the one-line error otherwise."""
-    from quadcbf.campaigns.library import load_spec
+    """A spec file or shipped name, or a campaign folder (its recorded spec); the one-line error otherwise.
+    A folder wins over a shipped spec of the same name, with a warning saying so and how to get the other."""
+    from quadcbf.campaigns.library import load_spec, shipped_specs
     from quadcbf.campaigns.replay import recorded_spec
 
     if not Path(spec).is_dir():
         return load_spec(spec)  # ScenarioError: exit 2, by the command group
     try:
-        return recorded_spec(Path(spec))
+        recorded = recorded_spec(Path(spec))
     except FileNotFoundError as err:  # a folder without campaign.json: an input to fix
         _cli()._fail(str(err))
+    name = spec.removesuffix(".toml")
+    if name in shipped_specs() and Path(spec).name == spec:
+        click.echo(f"warning: {spec} is a campaign folder here: continuing the campaign recorded in "
+                   f"{Path(spec) / 'campaign.json'}, not the shipped spec {name!r} (run from another directory, or "
+                   f"give the spec's file, {shipped_specs()[name]}, for that one)", err=True)
+    return recorded
 
 
 def _list_specs() -> None:

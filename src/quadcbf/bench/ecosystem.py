@@ -3,9 +3,10 @@ without the shield) beside RotorPy's Gymnasium quadrotor env at the same simulat
 MuJoCo physics step beside ours.
 
 ``ecosystem_benchmark(quick, say)`` returns (results, skipped). RotorPy's env (rotorpy.learning.QuadrotorEnv)
-needs torch and stable-baselines3; without them the row is skipped with the reason, and RotorPy's
-``Multirotor.step`` over the same 0.02 s in its velocity-command mode (the physics and control its env
-step runs for one vehicle, without the env's reward and bookkeeping) is measured instead, labelled a proxy.
+needs torch, roma, torchdiffeq and stable-baselines3 (extra ``[bench-rl]``); without them the row is skipped
+with the reason, and RotorPy's ``Multirotor.step`` over the same 0.02 s in its velocity-command mode (the
+physics and control its env step runs for one vehicle, without the env's reward and bookkeeping) is
+measured instead, labelled a proxy.
 Targets: one env >= 20x RotorPy's, the shielded vector env of 64 >= 200,000 control ticks/s.
 """
 
