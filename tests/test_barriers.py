@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from helpers import flat_filter
@@ -183,6 +183,9 @@ def test_velocity_rows_are_the_linearised_cbf_condition(seed, geometry, barrier)
     G, b, h, inside = velocity_rows(x, t0, a_d, pack([ob]), flat_filter(kind, kappa, safe_extra), KV_OVER_M)
     r_safe = ob.radius_m + safe_extra
     pr, vr = ref_relative(p, v, ob, t0, safe_extra)
+    # Beyond an end but closing fast along the axis, q counts as beside the cylinder (the switch's lead), and
+    # its distance from the axis may then be inside the safe radius: an escape row, tested on its own.
+    assume(np.linalg.norm(pr) > r_safe)
     assert not inside[0]
     assert h[0] == pytest.approx(ref_h(pr, vr, r_safe) if barrier == "cone" else pr @ pr - r_safe**2, rel=1e-12,
                                  abs=1e-12)

@@ -32,8 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf.math3d import dot3, norm3
-from quadcbf.vec3 import arr
+from quadcbf import vec3
 
 # Smoothing of |v_rel| in the collision cone, sqrt(|v_rel|^2 + eps^2). It keeps the row's normal
 # well defined near v_rel = 0 (where v_rel/|v_rel| would jump) and stays safe: a head-on approach
@@ -47,12 +46,13 @@ SMOOTHING_EPS_M_S = 0.5
 
 @njit(cache=True)
 def collision_cone(p_rel, v_rel, r, eps):
-    """h, dh/dp_rel, dh/dv_rel of the collision-cone barrier (requires |p_rel| > r)."""
-    s = np.sqrt(dot3(p_rel, p_rel) - r * r)
-    vn = np.sqrt(dot3(v_rel, v_rel) + eps * eps)
-    h = dot3(p_rel, v_rel) + vn * s
-    dh_dp = v_rel + (vn / s) * p_rel
-    dh_dv = p_rel + (s / vn) * v_rel
+    """h, dh/dp_rel, dh/dv_rel of the collision-cone barrier (requires |p_rel| > r); arrays or 3-tuples in,
+    3-tuples out (no allocation: the rows call it every tick)."""
+    s = np.sqrt(vec3.dot(p_rel, p_rel) - r * r)
+    vn = np.sqrt(vec3.dot(v_rel, v_rel) + eps * eps)
+    h = vec3.dot(p_rel, v_rel) + vn * s
+    dh_dp = vec3.add(v_rel, vec3.scale(vn / s, p_rel))
+    dh_dv = vec3.add(p_rel, vec3.scale(s / vn, v_rel))
     return h, dh_dp, dh_dv
 
 
@@ -60,38 +60,38 @@ def collision_cone(p_rel, v_rel, r, eps):
 def cone_condition(p_rel, v_rel, r, kappa, eps, normalized):
     """(h, g, c0) of the collision-cone condition g . a_rel + c0 >= 0, for h or, ``normalized``, for
     h / |v_rel|_eps (module docstring; the row is the same up to the positive factor 1 / |v_rel|_eps, which
-    the row builders normalise away)."""
+    the row builders normalise away). g a 3-tuple."""
     h, dh_dp, dh_dv = collision_cone(p_rel, v_rel, r, eps)
     g = dh_dv
     if normalized:
-        vn2 = dot3(v_rel, v_rel) + eps * eps
-        g = dh_dv - (h / vn2) * v_rel
-    return h, g, dot3(dh_dp, v_rel) + kappa * h
+        vn2 = vec3.dot(v_rel, v_rel) + eps * eps
+        g = vec3.sub(dh_dv, vec3.scale(h / vn2, v_rel))
+    return h, g, vec3.dot(dh_dp, v_rel) + kappa * h
 
 
 @njit(cache=True)
 def distance_condition(p_rel, v_rel, r, kappa):
-    """(h0, g, c0) of the second-order distance condition g . a_rel + c0 >= 0."""
-    h0 = dot3(p_rel, p_rel) - r * r
-    pv = dot3(p_rel, v_rel)
-    return h0, 2.0 * p_rel, 2.0 * dot3(v_rel, v_rel) + 4.0 * kappa * pv + kappa * kappa * h0
+    """(h0, g, c0) of the second-order distance condition g . a_rel + c0 >= 0 (g a 3-tuple)."""
+    h0 = vec3.dot(p_rel, p_rel) - r * r
+    pv = vec3.dot(p_rel, v_rel)
+    return h0, vec3.scale(2.0, p_rel), 2.0 * vec3.dot(v_rel, v_rel) + 4.0 * kappa * pv + kappa * kappa * h0
 
 
 @njit(cache=True)
 def escape_condition(p_rel, v_rel, direction, kappa, v_escape):
-    """(h, g, c0) of d'' >= kappa (v_escape - d'), with d' = direction . v_rel.
+    """(h, g, c0) of d'' >= kappa (v_escape - d'), with d' = direction . v_rel (g = direction, a 3-tuple).
 
     ``direction`` is the unit vector from the vehicle towards the obstacle's nearest axis point.
     The returned h is the separation rate minus v_escape (negative while escaping).
     """
-    rate = dot3(direction, v_rel)
-    return rate - v_escape, direction.copy(), kappa * (rate - v_escape)
+    rate = vec3.dot(direction, v_rel)
+    return rate - v_escape, vec3.tup(direction), kappa * (rate - v_escape)
 
 
 @njit(cache=True)
 def unit_or_fallback(p, fallback):
-    """p/|p|, or the unit ``fallback`` (a 3-tuple) when p is too short to have a direction."""
-    n = norm3(p)
+    """p/|p| as a 3-tuple, or the unit ``fallback`` (a 3-tuple) when p is too short to have a direction."""
+    n = vec3.norm(p)
     if n < 1e-9:
-        return arr(fallback)
-    return p / n
+        return vec3.tup(fallback)
+    return (p[0] / n, p[1] / n, p[2] / n)

@@ -40,15 +40,11 @@ def ground_clearance_m(points_m: np.ndarray, world: WorldConfig, vehicle_radius_
 
 
 @njit(cache=True)
-def ground_relative_state(q, q_dot, ground_z_m):
-    """(p_rel, v_rel, P, radius, fallback) of point q against the plane z = ground_z, as relative_state
-    gives them for an obstacle: the plane's nearest point is straight below, so p_rel and v_rel are
-    vertical and P = e3 e3^T (motion along the plane is free: the projection C3BF of a plane); the escape
-    direction is down (towards the plane), radius 0 (the safe radius is the vehicle's extra alone)."""
-    p_rel = np.zeros(3)
-    v_rel = np.zeros(3)
-    P = np.zeros((3, 3))
-    p_rel[2] = ground_z_m - q[2]
-    v_rel[2] = -q_dot[2]
-    P[2, 2] = 1.0
-    return p_rel, v_rel, P, 0.0, (0.0, 0.0, -1.0)
+def ground_relative_tuples(q, q_dot, ground_z_m):
+    """(p_rel, v_rel, P, radius, fallback) of point q against the plane z = ground_z, as
+    relative.relative_tuples gives them for an obstacle (3-tuples, P a row-major 9-tuple): the plane's nearest
+    point is straight below, so p_rel and v_rel are vertical and P = e3 e3^T (motion along the plane is free:
+    the projection C3BF of a plane); the escape direction is down (towards the plane), radius 0 (the safe
+    radius is the vehicle's extra alone)."""
+    P = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+    return (0.0, 0.0, ground_z_m - q[2]), (0.0, 0.0, -q_dot[2]), P, 0.0, (0.0, 0.0, -1.0)

@@ -28,7 +28,6 @@ import numpy as np
 from numba import njit
 
 from quadcbf import vec3
-from quadcbf.math3d import dot3
 from quadcbf.safety.barriers import SMOOTHING_EPS_M_S
 from quadcbf.safety.box import box_relative_state
 from quadcbf.safety.obstacles import (
@@ -52,30 +51,66 @@ def relative_state(q, q_dot, obstacle, t, safe_extra_m, use_cone):
 
     safe_extra_m (vehicle radius + margin) lengthens a cylinder's segment and inflates a box;
     use_cone picks a box's geometry (the cone's face planes, or the distance barrier's nearest point).
+    The arrays of ``relative_tuples``, for callers off the per-tick path.
     """
+    p_rel, v_rel, P, radius, fallback = relative_tuples(q, q_dot, obstacle, t, safe_extra_m, use_cone)
+    return vec3.arr(p_rel), vec3.arr(v_rel), matrix_array(P), radius, fallback
+
+
+@njit(cache=True)
+def relative_tuples(q, q_dot, obstacle, t, safe_extra_m, use_cone):
+    """relative_state with p_rel and v_rel as 3-tuples and P as a row-major 9-tuple: what the rows use every
+    tick, so that spheres and cylinders allocate nothing (the arithmetic is the arrays' own, entry by entry)."""
     if obstacle[COL_SHAPE] == BOX:
-        p_rel, v_rel, P, fallback = box_relative_state(q, q_dot, obstacle, t, safe_extra_m, use_cone,
-                                                       SMOOTHING_EPS_M_S)
-        return p_rel, v_rel, P, obstacle[COL_RADIUS], fallback
-    c = obstacle[COL_CENTER:COL_CENTER + 3] + t * obstacle[COL_VELOCITY:COL_VELOCITY + 3]
-    c_dot = obstacle[COL_VELOCITY:COL_VELOCITY + 3].copy()
-    p_rel = c - q
-    v_rel = c_dot - q_dot
-    P = np.eye(3)
+        p_arr, v_arr, P_arr, fallback = box_relative_state(q, q_dot, obstacle, t, safe_extra_m, use_cone,
+                                                           SMOOTHING_EPS_M_S)
+        return vec3.tup(p_arr), vec3.tup(v_arr), matrix_tuple(P_arr), obstacle[COL_RADIUS], fallback
+    vel = (obstacle[COL_VELOCITY], obstacle[COL_VELOCITY + 1], obstacle[COL_VELOCITY + 2])
+    c = (obstacle[COL_CENTER] + t * vel[0], obstacle[COL_CENTER + 1] + t * vel[1],
+         obstacle[COL_CENTER + 2] + t * vel[2])
+    p_rel = (c[0] - q[0], c[1] - q[1], c[2] - q[2])
+    v_rel = (vel[0] - q_dot[0], vel[1] - q_dot[1], vel[2] - q_dot[2])
+    P = IDENTITY9
     if obstacle[COL_SHAPE] == CYLINDER:
-        n = obstacle[COL_AXIS:COL_AXIS + 3]
-        axial = -dot3(n, p_rel)  # coordinate of q along the axis, from the centre
-        closing = -np.sign(axial) * dot3(n, q_dot - c_dot)  # axial speed towards the middle
-        half = obstacle[COL_HALF_HEIGHT] + safe_extra_m
+        n = (obstacle[COL_AXIS], obstacle[COL_AXIS + 1], obstacle[COL_AXIS + 2])
+        axial = -vec3.dot(n, p_rel)  # coordinate of q along the axis, from the centre
+        closing = -np.sign(axial) * vec3.dot(n, (q_dot[0] - vel[0], q_dot[1] - vel[1], q_dot[2] - vel[2]))
+        half = obstacle[COL_HALF_HEIGHT] + safe_extra_m  # closing: the axial speed towards the middle
         if abs(axial) <= half + CAP_LEAD_S * max(closing, 0.0):  # the switch, led by the closing speed
-            for i in range(3):
-                for j in range(3):
-                    P[i, j] -= n[i] * n[j]
-            p_rel = p_rel + axial * n  # P p_rel: the axial part removed
-            v_rel = v_rel - dot3(n, v_rel) * n
+            P = (1.0 - n[0] * n[0], 0.0 - n[0] * n[1], 0.0 - n[0] * n[2],
+                 0.0 - n[1] * n[0], 1.0 - n[1] * n[1], 0.0 - n[1] * n[2],
+                 0.0 - n[2] * n[0], 0.0 - n[2] * n[1], 1.0 - n[2] * n[2])
+            p_rel = vec3.add(p_rel, vec3.scale(axial, n))  # P p_rel: the axial part removed
+            v_rel = vec3.sub(v_rel, vec3.scale(vec3.dot(n, v_rel), n))
         else:
-            p_rel = p_rel + np.sign(axial) * half * n
+            p_rel = vec3.add(p_rel, vec3.scale(np.sign(axial) * half, n))
     return p_rel, v_rel, P, obstacle[COL_RADIUS], fallback_direction(obstacle)
+
+
+IDENTITY9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+@njit(cache=True)
+def matrix_tuple(M):
+    """A 3x3 array as a row-major 9-tuple."""
+    return (M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2], M[2, 0], M[2, 1], M[2, 2])
+
+
+@njit(cache=True)
+def matrix_array(P):
+    """A row-major 9-tuple as a 3x3 array."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = P[3 * i + j]
+    return out
+
+
+@njit(cache=True)
+def matrix_vector(P, g):
+    """P g for a row-major 9-tuple P and a 3-vector g (the sums in math3d.mv3's order)."""
+    return (P[0] * g[0] + P[1] * g[1] + P[2] * g[2], P[3] * g[0] + P[4] * g[1] + P[5] * g[2],
+            P[6] * g[0] + P[7] * g[1] + P[8] * g[2])
 
 
 @njit(cache=True)

@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf.math3d import cross, dot3, mm3, mtv3, mv3, norm3
+from quadcbf import vec3
+from quadcbf.math3d import cross, dot3, mm3, mtv3, mv3
 from quadcbf.safety.barriers import (
     SMOOTHING_EPS_M_S,
     cone_condition,
@@ -33,13 +34,12 @@ from quadcbf.safety.barriers import (
     unit_or_fallback,
 )
 from quadcbf.safety.config import KIND_DISTANCE
-from quadcbf.safety.ground import ground_relative_state
+from quadcbf.safety.ground import ground_relative_tuples
 from quadcbf.safety.obstacles import COL_VELOCITY
-from quadcbf.safety.relative import relative_state
+from quadcbf.safety.relative import matrix_vector, relative_tuples
 from quadcbf.safety.robust import extra_radius, gain_bounds, relative_speed, robust_active, robust_cost
 from quadcbf.vehicle import GRAVITY_M_S2
 
-ZERO3 = np.zeros(3)
 GROUND_KAPPA_1_S = 4.0
 """Class-K gain of the ground plane's rows (row_kappa)."""
 
@@ -50,8 +50,9 @@ ESCAPE_GAIN_1_S = 5.0  # how fast that rate is demanded (about the velocity loop
 @njit(cache=True)
 def barrier_gradient(p_rel, v_rel, P, r, use_cone, kappa, fallback, normalized=False):
     """(P g, c0, h, inside): the condition (P g) . a_rel + c0 >= 0 for one obstacle (fallback: the escape
-    direction when p_rel has none, relative.relative_state)."""
-    inside = norm3(p_rel) <= r
+    direction when p_rel has none, relative.relative_state). p_rel, v_rel and P g are 3-tuples, P a row-major
+    9-tuple (relative.relative_tuples)."""
+    inside = vec3.norm(p_rel) <= r
     if inside:
         direction = unit_or_fallback(p_rel, fallback)
         h, g, c0 = escape_condition(p_rel, v_rel, direction, max(kappa, ESCAPE_GAIN_1_S), ESCAPE_SPEED_M_S)
@@ -59,7 +60,7 @@ def barrier_gradient(p_rel, v_rel, P, r, use_cone, kappa, fallback, normalized=F
         h, g, c0 = cone_condition(p_rel, v_rel, r, kappa, SMOOTHING_EPS_M_S, normalized)
     else:
         h, g, c0 = distance_condition(p_rel, v_rel, r, kappa)
-    return mv3(P, g), c0, h, inside
+    return matrix_vector(P, g), c0, h, inside
 
 
 @njit(cache=True)
@@ -68,6 +69,19 @@ def normalised(row, rhs):
     if scale > 1e-12:
         return row / scale, rhs / scale
     return row, rhs
+
+
+@njit(cache=True)
+def write_normalised(G, b, k, row, rhs):
+    """G[k], b[k] = the row (a 3-tuple) and its right-hand side over the row's norm (as ``normalised``, whose
+    sum of squares runs in the same order), left as they are when the row vanishes."""
+    scale = np.sqrt(row[0] * row[0] + row[1] * row[1] + row[2] * row[2])
+    if scale > 1e-12:
+        G[k, 0], G[k, 1], G[k, 2] = row[0] / scale, row[1] / scale, row[2] / scale
+        b[k] = rhs / scale
+    else:
+        G[k, 0], G[k, 1], G[k, 2] = row[0], row[1], row[2]
+        b[k] = rhs
 
 
 @njit(cache=True)
@@ -93,18 +107,20 @@ def block_spec(block, fp):
 
 @njit(cache=True)
 def geometry(q, q_dot, obstacles, i, t, extra_m, use_cone, fp):
-    """relative_state of point q against obstacle i, or against the ground plane for i = len(obstacles)."""
+    """relative_tuples of point q against obstacle i, or against the ground plane for i = len(obstacles)."""
     if i < obstacles.shape[0]:
-        return relative_state(q, q_dot, obstacles[i], t, extra_m, use_cone)
-    return ground_relative_state(q, q_dot, fp.ground_z_m)
+        return relative_tuples(q, q_dot, obstacles[i], t, extra_m, use_cone)
+    return ground_relative_tuples(q, q_dot, fp.ground_z_m)
 
 
 @njit(cache=True)
 def barrier_row(q, q_dot, obstacles, i, t, fp, lift_m, use_cone, kappa, robust):
     """(P g, c0, h, inside) of obstacle i (or the ground) with the declared errors' inflation (and ``lift_m``,
     the rotor level's offset l), and the worst-case cost subtracted from c0 when ``robust`` (never from an
-    escape row)."""
-    velocity = obstacles[i, COL_VELOCITY:COL_VELOCITY + 3] if i < obstacles.shape[0] else ZERO3
+    escape row). P g a 3-tuple."""
+    m = obstacles.shape[0]
+    velocity = ((obstacles[i, COL_VELOCITY], obstacles[i, COL_VELOCITY + 1], obstacles[i, COL_VELOCITY + 2])
+                if i < m else (0.0, 0.0, 0.0))
     extra = fp.safe_extra_m + lift_m + extra_radius(fp, relative_speed(q_dot, velocity))
     p_rel, v_rel, P, r_ob, fallback = geometry(q, q_dot, obstacles, i, t, extra, use_cone, fp)
     gP, c0, h, inside = barrier_gradient(p_rel, v_rel, P, r_ob + extra, use_cone, kappa, fallback,
@@ -154,8 +170,8 @@ def velocity_rows(x, t, a_d, obstacles, fp, kv_over_m):
         own, beta = block_spec(block, fp)
         # a_rel = -v' = alpha - beta (k_v/m) u, v' = beta (a_d + (k_v/m)(u - v) + g e3) - g e3: the model's
         # velocity loop with the thrust's effect scaled by beta (safety/robust.py)
-        alpha = beta * (kv_over_m * v - a_d)
-        alpha[2] += (1.0 - beta) * GRAVITY_M_S2
+        alpha = (beta * (kv_over_m * v[0] - a_d[0]), beta * (kv_over_m * v[1] - a_d[1]),
+                 beta * (kv_over_m * v[2] - a_d[2]) + (1.0 - beta) * GRAVITY_M_S2)
         for i in range(geometric):
             if own:
                 gP, c0, hi, ins = barrier_row(p, v, obstacles, i, t, fp, 0.0, use_cone,
@@ -164,8 +180,7 @@ def velocity_rows(x, t, a_d, obstacles, fp, kv_over_m):
                     h[i], inside[i] = hi, ins
             else:
                 gP, c0, _, _ = barrier_row(p, v, obstacles, i, t, fp, 0.0, False, fp.robust_kappa, True)
-            k = block * geometric + i
-            G[k], b[k] = normalised(beta * kv_over_m * gP, dot3(gP, alpha) + c0)
+            write_normalised(G, b, block * geometric + i, vec3.scale(beta * kv_over_m, gP), vec3.dot(gP, alpha) + c0)
     return G, b, h, inside
 
 
