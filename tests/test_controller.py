@@ -95,7 +95,7 @@ def test_rate_feedforward_fades_as_the_desired_force_vanishes():
     def feedforward(force_n: float) -> float:
         F = np.array([0.0, 0.0, force_n])
         with_ff, without = attitude_control(x, F, ref, gains, veh)[1], attitude_control(x, F, ref, no_ff, veh)[1]
-        return float(np.linalg.norm(with_ff - without))
+        return float(np.linalg.norm(np.subtract(with_ff, without)))  # moments as 3-tuples
 
     fade_start = FEEDFORWARD_FADE_WEIGHTS * veh.mass_kg * GRAVITY_M_S2
     above = np.array([1.0, 1.5, 3.0, 10.0]) * fade_start

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from quadcbf import vec3 as V
-from quadcbf.control.allocation import allocate_thrusts, thrusts_to_rotor_speeds
+from quadcbf.control.allocation import allocate_thrusts_into, thrusts_to_rotor_speeds_into
 from quadcbf.control.flatness import attitude_from_force
 from quadcbf.trajectories.base import (  # the reference row's columns, also re-exported from here
     REF_ACC,
@@ -58,8 +58,17 @@ def reference_table(trajectory, times_s: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def nominal_velocity(x, ref_row, gains):
     """v_nom = v_d - (k_x / k_v) (p - p_d), world frame (m/s)."""
+    out = np.empty(3)
+    nominal_velocity_into(x, ref_row, gains, out)
+    return out
+
+
+@njit(cache=True)
+def nominal_velocity_into(x, ref_row, gains, out):
+    """nominal_velocity written into ``out`` (3,): the flight loop's form, without an allocation."""
     pull = gains.k_position / gains.k_velocity
-    return ref_row[REF_VEL:REF_VEL + 3] - pull * (x[0:3] - ref_row[REF_POS:REF_POS + 3])
+    for a in range(3):
+        out[a] = ref_row[REF_VEL + a] - pull * (x[a] - ref_row[REF_POS + a])
 
 
 @njit(cache=True)
@@ -77,19 +86,20 @@ def _drag_world(r0, r1, r2, drag, v):
 
 @njit(cache=True)
 def desired_force(x, ref_row, v_cmd, gains, veh):
-    """F_d (N, world) for a commanded velocity, with the optional drag feed-forward."""
+    """F_d (N, world, a 3-tuple) for a commanded velocity, with the optional drag feed-forward."""
     m = veh.mass_kg
-    F = gains.k_velocity * (v_cmd - x[3:6]) + m * ref_row[REF_ACC:REF_ACC + 3]
-    F[2] += m * GRAVITY_M_S2
+    kv = gains.k_velocity
+    F = (kv * (v_cmd[0] - x[3]) + m * ref_row[REF_ACC], kv * (v_cmd[1] - x[4]) + m * ref_row[REF_ACC + 1],
+         kv * (v_cmd[2] - x[5]) + m * ref_row[REF_ACC + 2] + m * GRAVITY_M_S2)
     if gains.drag_feedforward:
         r0, r1, r2 = _columns(x)
-        F += V.arr(_drag_world(r0, r1, r2, veh.drag_body, V.tup(x[3:6])))
+        F = V.add(F, _drag_world(r0, r1, r2, veh.drag_body, (x[3], x[4], x[5])))
     return F
 
 
 @njit(cache=True)
 def attitude_control(x, F, ref_row, gains, veh):
-    """Collective thrust f (N) and body moments M (N m) for a desired force F_d."""
+    """Collective thrust f (N) and body moments M (N m, a 3-tuple) for a desired force F_d."""
     r0, r1, r2 = _columns(x)
     w = (x[15], x[16], x[17])
     J = veh.inertia_kg_m2
@@ -122,19 +132,29 @@ def attitude_control(x, F, ref_row, gains, veh):
           J[1, 0] * w[0] + J[1, 1] * w[1] + J[1, 2] * w[2],
           J[2, 0] * w[0] + J[2, 1] * w[1] + J[2, 2] * w[2])
     if not gains.moment_feedforward:  # the Pegasus example's law: -k_R e_R - k_Omega e_Omega only
-        return f, V.arr(V.sub(V.scale(-gains.k_attitude, e_R), V.scale(gains.k_angular_rate, e_w)))
+        return f, V.sub(V.scale(-gains.k_attitude, e_R), V.scale(gains.k_angular_rate, e_w))
     ff = V.sub(V.cross(w, w_d), w_d_dot)
     Jff = (J[0, 0] * ff[0] + J[0, 1] * ff[1] + J[0, 2] * ff[2],
            J[1, 0] * ff[0] + J[1, 1] * ff[1] + J[1, 2] * ff[2],
            J[2, 0] * ff[0] + J[2, 1] * ff[1] + J[2, 2] * ff[2])
     M = V.sub(V.add(V.scale(-gains.k_attitude, e_R), V.sub(V.cross(w, Jw), V.scale(gains.k_angular_rate, e_w))), Jff)
-    return f, V.arr(M)
+    return f, M
 
 
 @njit(cache=True)
 def control_step(x, ref_row, v_cmd, gains, veh):
     """Full law for a commanded velocity: returns (rotor speed command rad/s, thrusts N, f N, M N m)."""
+    rotor, thrusts = np.empty(4), np.empty(4)
+    f, M = control_step_into(x, ref_row, v_cmd, gains, veh, rotor, thrusts)
+    return rotor, thrusts, f, V.arr(M)
+
+
+@njit(cache=True)
+def control_step_into(x, ref_row, v_cmd, gains, veh, rotor_out, thrusts_out):
+    """control_step into the flight's buffers ``rotor_out`` and ``thrusts_out`` (4,); returns (f, M 3-tuple).
+    The law's arithmetic runs on tuples and scalars: no heap allocation in the tick."""
     F = desired_force(x, ref_row, v_cmd, gains, veh)
     f, M = attitude_control(x, F, ref_row, gains, veh)
-    thrusts = allocate_thrusts(f, M, veh)
-    return thrusts_to_rotor_speeds(thrusts, veh), thrusts, f, M
+    allocate_thrusts_into(f, M, veh, thrusts_out)
+    thrusts_to_rotor_speeds_into(thrusts_out, veh, rotor_out)
+    return f, M

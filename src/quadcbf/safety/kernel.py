@@ -22,6 +22,8 @@ Hard cases (each reported per step through the returned flags):
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -29,9 +31,9 @@ from quadcbf.math3d import cross, norm3
 from quadcbf.safety.box import face_bias, hides_target
 from quadcbf.safety.config import KIND_DISTANCE, FilterParams  # noqa: F401  (FilterParams re-exported)
 from quadcbf.safety.obstacles import BOX, COL_AXIS, COL_CENTER, COL_SHAPE, COL_VELOCITY, CYLINDER
-from quadcbf.safety.qp import STATUS_SOLVED, solve_projection_qp
+from quadcbf.safety.qp import STATUS_SOLVED, qp_workspace, solve_projection_qp, solve_projection_qp_into
 from quadcbf.safety.relative import relative_state
-from quadcbf.safety.rows import rotor_rows, velocity_rows
+from quadcbf.safety.rows import rotor_rows, row_count, velocity_rows, velocity_rows_into
 
 STALL_MIN_SPEED_M_S = 0.2
 STALL_RATIO = 0.25
@@ -144,7 +146,7 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, fp):
     on_ground = fp.ground and row_active(G, b, u, m, m + 1)
     best = blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, is_stalled(u, w_nom) or on_ground)
     if best < 0:
-        return w_nom.copy(), False
+        return w_nom, False  # not a copy: the caller re-solves only on a tie-break
     q = x[0:3]
     p_rel, _, P, _, _ = relative_state(q, x[3:6], obstacles[best], t, fp.safe_extra_m, fp.kind != KIND_DISTANCE)
     speed = min(TIE_BREAK_GAIN * norm3(w_nom), TIE_BREAK_MAX_M_S)
@@ -211,7 +213,10 @@ def mark_outcome(G, b, w, w_nom, inside, status, tie, active_out, flags_out):
         active_out[i] = False
         for k in range(i, G.shape[0], geometric):  # its row in every block (rows.row_count)
             active_out[i] = active_out[i] or G[k] @ w >= b[k] - ACTIVE_TOL
-    flags_out[FLAG_CHANGED] = 1.0 if np.max(np.abs(w - w_nom)) > CHANGED_TOL else 0.0
+    changed = False
+    for j in range(w.shape[0]):
+        changed = changed or abs(w[j] - w_nom[j]) > CHANGED_TOL
+    flags_out[FLAG_CHANGED] = 1.0 if changed else 0.0
     flags_out[FLAG_INFEASIBLE] = 1.0 if status != STATUS_SOLVED else 0.0  # relaxed, or the solver stopped
     flags_out[FLAG_TIE_BREAK] = 1.0 if tie else 0.0
     flags_out[FLAG_INSIDE] = 1.0 if np.any(inside) else 0.0
@@ -249,18 +254,58 @@ def rotor_problem(x, t, obstacles, known, fp, veh):
     return G, b, h, inside, lo, hi
 
 
+class VelocityWork(NamedTuple):
+    """The velocity filter's arrays, allocated once per flight (velocity_work): its rows, barrier values and
+    inside flags (rows.velocity_rows_into), the speed box, the command, and the QP's workspace."""
+
+    G: np.ndarray  # (rows, 3)
+    b: np.ndarray  # (rows,)
+    h: np.ndarray  # (geometric,)
+    inside: np.ndarray  # (geometric,) bool
+    lo: np.ndarray  # (3,) -v_max
+    hi: np.ndarray  # (3,) +v_max
+    u: np.ndarray  # (3,) the safe command
+    qp_floats: np.ndarray  # qp.qp_workspace(rows, 3)
+    qp_flags: np.ndarray
+    qp_indices: np.ndarray
+
+
+@njit(cache=True)
+def velocity_work(m, fp):
+    """A VelocityWork for m obstacles and these filter settings: room for the most rows they can need
+    (rows.row_count with the robust blocks, which a live estimate bound switches on during the flight)."""
+    geometric, blocks = row_count(m, fp)
+    rows = geometric * max(blocks, 2 * (2 if fp.gain_error > 0.0 else 1))
+    floats, flags, indices = qp_workspace(rows, 3)
+    return VelocityWork(np.zeros((rows, 3)), np.zeros(rows), np.zeros(geometric), np.zeros(geometric, dtype=np.bool_),
+                        np.full(3, -fp.v_max_m_s), np.full(3, fp.v_max_m_s), np.zeros(3), floats, flags, indices)
+
+
 @njit(cache=True)
 def velocity_filter(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_out, active_out, flags_out):
     """Safe commanded velocity for a nominal one; writes h, active rows and flags in place.
 
     ``known`` (m,) bool: the obstacles the filter knows of (see drop_unknown). Returns (u, slack).
     """
-    G, b, h, inside, lo, hi = velocity_problem(x, t, a_d, obstacles, known, fp, kv_over_m)
+    return velocity_filter_into(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_out, active_out, flags_out,
+                                velocity_work(obstacles.shape[0], fp))
+
+
+@njit(cache=True)
+def velocity_filter_into(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_out, active_out, flags_out, work):
+    """velocity_filter on the flight's VelocityWork ``work``; returns (u, slack) with u = work.u (the next call
+    overwrites it). Allocates nothing unless the tie-break biases the nominal."""
+    geometric, blocks = row_count(obstacles.shape[0], fp)  # this tick's (a live bound may add blocks)
+    G, b = work.G[:geometric * blocks], work.b[:geometric * blocks]
+    h, inside, lo, hi, u = work.h, work.inside, work.lo, work.hi, work.u
+    velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside)
+    drop_unknown(known, G, b, h, inside)
     h_out[:] = h[:h_out.shape[0]]
-    u, status, slack = solve_projection_qp(v_nom, G, b, lo, hi, fp.slack_weight)
+    floats, flags, indices = work.qp_floats, work.qp_flags, work.qp_indices
+    status, slack = solve_projection_qp_into(v_nom, G, b, lo, hi, fp.slack_weight, u, floats, flags, indices)
     biased, tie = tie_break_nominal(x, t, v_nom, G, u, b, obstacles, fp)
     if tie:
-        u, status, slack = solve_projection_qp(biased, G, b, lo, hi, fp.slack_weight)
+        status, slack = solve_projection_qp_into(biased, G, b, lo, hi, fp.slack_weight, u, floats, flags, indices)
     mark_outcome(G, b, u, v_nom, inside, status, tie, active_out, flags_out)
     return u, slack
 

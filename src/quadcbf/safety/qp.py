@@ -250,21 +250,41 @@ def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
     (its slack is in raw row units): normalise rows upstream.
     The slack is in the units of the rows as given (normalise rows upstream for a metric meaning).
     """
+    n, m = x_nom.shape[0], G.shape[0]
+    out = np.empty(n)
+    ws, use, act = qp_workspace(m, n)
+    status, slack = solve_projection_qp_into(x_nom, G, b, lo, hi, slack_weight, out, ws, use, act)
+    return out, status, slack
+
+
+@njit(cache=True)
+def qp_workspace(m, n):
+    """(floats, flags, indices): the workspace of solve_projection_qp_into for m rows on n variables, allocated
+    once per flight by the flight loop (allocation dominates the cost of these tiny problems)."""
+    nvm = n + 1
+    nrm_ = m + 2 * n + 1
+    return (np.empty(nrm_ * nvm + nrm_ + 2 * nvm * nvm + 6 * nvm), np.empty(nrm_, dtype=np.bool_),
+            np.empty(nvm, dtype=np.int64))
+
+
+@njit(cache=True)
+def solve_projection_qp_into(x_nom, G, b, lo, hi, slack_weight, out, ws, use, act):
+    """solve_projection_qp with its result written into ``out`` (n,) and the workspace of ``qp_workspace``
+    (for at least these m rows, on these n variables); returns (status, slack)."""
     n = x_nom.shape[0]
     m = G.shape[0]
     if b.shape[0] != m or lo.shape[0] != n or hi.shape[0] != n or (m > 0 and G.shape[1] != n):
         raise ValueError("solve_projection_qp: inconsistent shapes")
     if not (0.0 < slack_weight <= 1e12):
         raise ValueError("solve_projection_qp: slack_weight must be in (0, 1e12]")
-    out = np.empty(n)
-    if _nominal_feasible(x_nom, G, b, lo, hi):  # common case: nothing to do, no workspace needed
+    if _nominal_feasible(x_nom, G, b, lo, hi):  # common case: nothing to do
         for j in range(n):
             out[j] = x_nom[j]
-        return out, STATUS_SOLVED, 0.0
-    # One float workspace for everything (allocation dominates the cost of these tiny problems).
+        return STATUS_SOLVED, 0.0
     nvm = n + 1
     nrm_ = m + 2 * n + 1
-    ws = np.empty(nrm_ * nvm + nrm_ + 2 * nvm * nvm + 6 * nvm)
+    if ws.shape[0] < nrm_ * nvm + nrm_ + 2 * nvm * nvm + 6 * nvm or use.shape[0] < nrm_ or act.shape[0] != nvm:
+        raise ValueError("solve_projection_qp_into: the workspace is smaller than qp_workspace(m, n)'s")
     A = ws[: nrm_ * nvm].reshape((nrm_, nvm))
     o = nrm_ * nvm
     bb = ws[o : o + nrm_]
@@ -273,11 +293,9 @@ def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
     o += nvm * nvm
     R = ws[o : o + nvm * nvm].reshape((nvm, nvm))
     o += nvm * nvm
-    vec = ws[o:].reshape((6, nvm))  # x0, x, u, d, r, z
+    vec = ws[o : o + 6 * nvm].reshape((6, nvm))  # x0, x, u, d, r, z
     x0 = vec[0]
     x = vec[1]
-    use = np.empty(nrm_, dtype=np.bool_)
-    act = np.empty(nvm, dtype=np.int64)
 
     scale = 0.0
     for j in range(n):
@@ -339,4 +357,4 @@ def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
         slack = max(x[n], 0.0) * isw
     for j in range(n):
         out[j] = min(max(x[j], lo[j]), hi[j])
-    return out, status, slack
+    return status, slack

@@ -157,12 +157,21 @@ def own_kappa(fp):
 def velocity_rows(x, t, a_d, obstacles, fp, kv_over_m):
     """Rows on the commanded velocity (G (rows, 3), b (rows,)), and h (geometric,), inside (geometric,) for the
     obstacles and the ground; rows = geometric x blocks (row_count; block 0 first, its h is reported)."""
-    m = obstacles.shape[0]
-    geometric, blocks = row_count(m, fp)
+    geometric, blocks = row_count(obstacles.shape[0], fp)
     G = np.zeros((geometric * blocks, 3))
     b = np.zeros(geometric * blocks)
     h = np.zeros(geometric)
     inside = np.zeros(geometric, dtype=np.bool_)
+    velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside)
+    return G, b, h, inside
+
+
+@njit(cache=True)
+def velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside):
+    """velocity_rows into arrays of exactly its shapes (the flight loop's, allocated once per flight): every
+    entry is written."""
+    m = obstacles.shape[0]
+    geometric, blocks = row_count(m, fp)
     p, v = x[0:3], x[3:6]
     use_cone = fp.kind != KIND_DISTANCE
     robust_own = robust_active(fp) and not use_cone
@@ -181,7 +190,6 @@ def velocity_rows(x, t, a_d, obstacles, fp, kv_over_m):
             else:
                 gP, c0, _, _ = barrier_row(p, v, obstacles, i, t, fp, 0.0, False, fp.robust_kappa, True)
             write_normalised(G, b, block * geometric + i, vec3.scale(beta * kv_over_m, gP), vec3.dot(gP, alpha) + c0)
-    return G, b, h, inside
 
 
 @njit(cache=True)

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from quadcbf.control.geometric import nominal_velocity
+from quadcbf.control.geometric import nominal_velocity_into
 from quadcbf.control.integral import integral_velocity
 from quadcbf.safety.surface_distance import surface_distance
 from quadcbf.trajectories.base import REF_ACC, REF_POS, REF_VEL, REF_WIDTH, REF_YAW
@@ -185,7 +185,7 @@ def guidance_tick(k, t, x_hat, x_true, gains, gp, gd, gs, obstacles, known, safe
             ref_out[:] = gd.table[k]
             for a in range(3):
                 gs.e_x[a] = x_hat[a] - ref_out[REF_POS + a]
-        v_nom_out[:] = nominal_velocity(x_hat, ref_out, gains)
+        nominal_velocity_into(x_hat, ref_out, gains, v_nom_out)
     integral_velocity(gs.e_i, gains, v_nom_out)
     return sigma
 

@@ -37,7 +37,8 @@ def write_command(row, rotor_cmd, thrusts, f, M, v_nom, v_cmd, slack, thrusts_no
     row[CMD_ROTOR_SPEEDS:CMD_ROTOR_SPEEDS + 4] = rotor_cmd
     row[CMD_THRUSTS:CMD_THRUSTS + 4] = thrusts
     row[CMD_COLLECTIVE] = f
-    row[CMD_MOMENTS:CMD_MOMENTS + 3] = M
+    for a in range(3):  # M an array or a 3-tuple
+        row[CMD_MOMENTS + a] = M[a]
     row[CMD_V_NOM:CMD_V_NOM + 3] = v_nom
     row[CMD_V_CMD:CMD_V_CMD + 3] = v_cmd
     row[CMD_SLACK] = slack

@@ -17,10 +17,10 @@ import numpy as np
 from numba import njit, prange
 
 from quadcbf.control.allocation import thrusts_to_rotor_speeds
-from quadcbf.control.geometric import REF_ACC, control_step
+from quadcbf.control.geometric import REF_ACC, control_step_into
 from quadcbf.dynamics.rigid_body import rk4_step_into
 from quadcbf.safety.config import KIND_C3BF_ROTOR, KIND_NONE
-from quadcbf.safety.kernel import rotor_filter, velocity_filter
+from quadcbf.safety.kernel import rotor_filter, velocity_filter_into
 from quadcbf.simulation.clock import cycles
 from quadcbf.simulation.flight_stats import accumulate, finish, stats_start
 from quadcbf.simulation.tick import finish_tick, physics_forcing, sense_and_guide
@@ -83,10 +83,12 @@ def fly(inp, work, log, stats):
         slack = 0.0
         if fp.kind != KIND_NONE and fp.kind != KIND_C3BF_ROTOR:
             c0 = cycles()
-            v_cmd, slack = velocity_filter(x_hat, t, work.v_nom, ref[REF_ACC:REF_ACC + 3], inp.obstacles, work.known,
-                                           fp, kv_over_m, log.barrier[r], log.active[r], log.flags[r])
+            v_cmd, slack = velocity_filter_into(x_hat, t, work.v_nom, ref[REF_ACC:REF_ACC + 3], inp.obstacles,
+                                                work.known, fp, kv_over_m, log.barrier[r], log.active[r],
+                                                log.flags[r], work.velocity_filter)
             log.cycles[r] = cycles() - c0
-        rotor_cmd, thrusts, f, M = control_step(x_hat, ref, v_cmd, inp.gains, inp.vehicle)
+        rotor_cmd, thrusts = work.rotor_cmd, work.thrusts
+        f, M = control_step_into(x_hat, ref, v_cmd, inp.gains, inp.vehicle, rotor_cmd, thrusts)
         thrusts_nom = thrusts  # rebound (not mutated) by a rotor-level filter
         if fp.kind == KIND_C3BF_ROTOR:
             c0 = cycles()
@@ -96,7 +98,7 @@ def fly(inp, work, log, stats):
             log.cycles[r] = cycles() - c0
             wrench = np.ascontiguousarray(inp.vehicle.allocation) @ thrusts
             f = wrench[0]
-            M = wrench[1:4].copy()
+            M = (wrench[1], wrench[2], wrench[3])
         finish_tick(inp, work, log, k, rotor_cmd, thrusts, f, M, v_cmd, slack, thrusts_nom, sigma)
         if streamed:
             accumulate(stats, k, log, r, filtered)

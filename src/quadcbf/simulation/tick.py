@@ -22,7 +22,7 @@ from quadcbf.control.integral import integral_update
 from quadcbf.disturbances.dryden import TurbulenceParams, turbulence_airspeed, turbulence_step
 from quadcbf.disturbances.pushes import push_forcing_into
 from quadcbf.dynamics.rigid_body import Forcing
-from quadcbf.safety.kernel import FilterParams
+from quadcbf.safety.kernel import FilterParams, VelocityWork
 from quadcbf.safety.surface_distance import surface_distance
 from quadcbf.sensing.delay import delay_command, delay_push
 from quadcbf.sensing.estimator import EstimatorParams, estimator_tick, position_error_bound, velocity_error_bound
@@ -77,6 +77,9 @@ class FlightWork(NamedTuple):
     estimator: np.ndarray  # (1,) record array: the estimator's workspace (sensing/estimator.py) at [0]
     rk4: np.ndarray  # (6, 22) the physics step's scratch (dynamics/rigid_body.rk4_step_into)
     rotor_target: np.ndarray  # (4,) its clipped rotor command
+    rotor_cmd: np.ndarray  # (4,) the controller's rotor speed command of the tick (control_step_into)
+    thrusts: np.ndarray  # (4,) and its rotor thrusts
+    velocity_filter: VelocityWork  # the velocity-level filter's arrays (safety/kernel.py)
 
 
 class FlightBuffers(NamedTuple):
@@ -143,16 +146,14 @@ def finish_tick(inp, work, log, k, rotor_cmd, thrusts, f, M, v_cmd, slack, thrus
 
 @njit(cache=True)
 def correction(work, v_cmd, thrusts, thrusts_nom, inp):
-    """The filter's change to the command as a world vector: of the velocity, or of the thrust's
+    """The filter's change to the command as a world vector (a 3-tuple): of the velocity, or of the thrust's
     acceleration R e3 sum(f - f_nom) / m at the rotor level (control/integral.py's anti-windup)."""
-    out = np.empty(3)
     extra = 0.0
     for j in range(4):
         extra += thrusts[j] - thrusts_nom[j]
-    x = work.x_hat
-    for a in range(3):
-        out[a] = v_cmd[a] - work.v_nom[a] + x[8 + 3 * a] * extra / inp.vehicle.mass_kg
-    return out
+    x, v_nom, m = work.x_hat, work.v_nom, inp.vehicle.mass_kg
+    return (v_cmd[0] - v_nom[0] + x[8] * extra / m, v_cmd[1] - v_nom[1] + x[11] * extra / m,
+            v_cmd[2] - v_nom[2] + x[14] * extra / m)
 
 
 @njit(cache=True)
