@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf.safety.kernel import N_FLAGS, velocity_filter
-from quadcbf.safety.rows import velocity_rows
+from quadcbf.safety.kernel import N_FLAGS, velocity_filter_into, velocity_work
+from quadcbf.safety.rows import velocity_rows, velocity_rows_into
 from quadcbf.sensing.estimator import estimator_reset, estimator_tick
 from quadcbf.simulation.clock import cycles
 
@@ -20,10 +20,12 @@ def filter_loop(states, v_nom, a_d, obstacles, fp, kv_over_m, n_calls):
     active = np.zeros(m, dtype=np.bool_)
     flags = np.zeros(N_FLAGS)
     known = np.ones(m, dtype=np.bool_)
+    work = velocity_work(m, fp)  # once, as the flight loop does
     acc = 0.0
     for i in range(n_calls):
         k = i % states.shape[0]
-        u, slack = velocity_filter(states[k], 0.0, v_nom[k], a_d[k], obstacles, known, fp, kv_over_m, h, active, flags)
+        u, slack = velocity_filter_into(states[k], 0.0, v_nom[k], a_d[k], obstacles, known, fp, kv_over_m, h, active,
+                                        flags, work)
         acc += u[0] + u[1] + u[2] + slack
     return acc
 
@@ -32,9 +34,10 @@ def filter_loop(states, v_nom, a_d, obstacles, fp, kv_over_m, n_calls):
 def rows_loop(states, a_d, obstacles, fp, kv_over_m, n_calls):
     """n_calls compiled row builds alone (no QP), for the split of the filter's time."""
     acc = 0.0
+    G, b, h, inside = velocity_rows(states[0], 0.0, a_d[0], obstacles, fp, kv_over_m)  # the arrays, once
     for i in range(n_calls):
         k = i % states.shape[0]
-        G, b, h, _ = velocity_rows(states[k], 0.0, a_d[k], obstacles, fp, kv_over_m)
+        velocity_rows_into(states[k], 0.0, a_d[k], obstacles, fp, kv_over_m, G, b, h, inside)
         acc += b[0] + G[0, 0] + h[0]
     return acc
 

@@ -7,12 +7,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf.control.geometric import REF_ACC, control_step
+from quadcbf.control.geometric import REF_ACC, control_step_into
 from quadcbf.disturbances.dryden import turbulence_airspeed, turbulence_step
 from quadcbf.disturbances.pushes import push_forcing_into
 from quadcbf.dynamics.rigid_body import RK4_SCRATCH_ROWS, rk4_step_into
-from quadcbf.safety.qp import solve_projection_qp
-from quadcbf.safety.rows import velocity_rows
+from quadcbf.safety.qp import qp_workspace, solve_projection_qp_into
+from quadcbf.safety.rows import velocity_rows, velocity_rows_into
 from quadcbf.sensing.delay import delay_command, delay_push
 from quadcbf.sensing.estimator import estimator_tick
 from quadcbf.simulation.clock import cycles
@@ -39,10 +39,11 @@ def dynamics_cycles(states, rotor_cmds, dt, plant, forcing, n):
 def controller_cycles(estimates, refs, v_cmds, gains, veh, n):
     """n SE(3) control steps (reference -> rotor commands) on the logged estimates."""
     acc = 0.0
+    rotor, thrusts = np.empty(4), np.empty(4)
     start = cycles()
     for i in range(n):
         k = i % estimates.shape[0]
-        rotor, _, f, _ = control_step(estimates[k], refs[k], v_cmds[k], gains, veh)
+        f, _ = control_step_into(estimates[k], refs[k], v_cmds[k], gains, veh, rotor, thrusts)
         acc += rotor[0] + f
     return cycles() - start, acc
 
@@ -51,10 +52,11 @@ def controller_cycles(estimates, refs, v_cmds, gains, veh, n):
 def rows_cycles(estimates, refs, obstacles, fp, kv_over_m, n):
     """n builds of the velocity filter's barrier rows."""
     acc = 0.0
+    G, b, h, inside = velocity_rows(estimates[0], 0.0, refs[0, REF_ACC:REF_ACC + 3], obstacles, fp, kv_over_m)
     start = cycles()
     for i in range(n):
         k = i % estimates.shape[0]
-        G, b, h, _ = velocity_rows(estimates[k], 0.0, refs[k, REF_ACC:REF_ACC + 3], obstacles, fp, kv_over_m)
+        velocity_rows_into(estimates[k], 0.0, refs[k, REF_ACC:REF_ACC + 3], obstacles, fp, kv_over_m, G, b, h, inside)
         acc += b[0] + G[0, 0] + h[0]
     return cycles() - start, acc
 
@@ -63,10 +65,12 @@ def rows_cycles(estimates, refs, obstacles, fp, kv_over_m, n):
 def qp_cycles(v_noms, Gs, bs, lo, hi, slack_weight, n):
     """n QP solves on rows built beforehand (Gs (K, r, 3), bs (K, r))."""
     acc = 0.0
+    u = np.empty(v_noms.shape[1])
+    floats, flags, indices = qp_workspace(Gs.shape[1], v_noms.shape[1])
     start = cycles()
     for i in range(n):
         k = i % v_noms.shape[0]
-        u, _, slack = solve_projection_qp(v_noms[k], Gs[k], bs[k], lo, hi, slack_weight)
+        _, slack = solve_projection_qp_into(v_noms[k], Gs[k], bs[k], lo, hi, slack_weight, u, floats, flags, indices)
         acc += u[0] + slack
     return cycles() - start, acc
 

@@ -16,7 +16,7 @@ from quadcbf.control.allocation import thrusts_to_rotor_speeds
 from quadcbf.control.geometric import REF_WIDTH, control_step
 from quadcbf.dynamics.rigid_body import Forcing, rk4_step_forced
 from quadcbf.safety.config import KIND_C3BF_ROTOR, KIND_NONE
-from quadcbf.safety.kernel import N_FLAGS, rotor_filter, velocity_filter
+from quadcbf.safety.kernel import N_FLAGS, rotor_filter, velocity_filter_into, velocity_work
 from quadcbf.safety.relative import relative_state
 from quadcbf.safety.surface_distance import surface_distance
 from quadcbf.simulation.loop import state_is_sane
@@ -41,6 +41,7 @@ def _one_vehicle(x, action, action_type, fp, gains, veh, obstacles, t, dt, subst
     m = obstacles.shape[0]
     known = np.ones(m, dtype=np.bool_)
     h, act, flags = np.empty(m), np.zeros(m, dtype=np.bool_), np.zeros(N_FLAGS)
+    shield_work = velocity_work(m, fp)
     ref = np.zeros(REF_WIDTH)
     zero3 = np.zeros(3)
     forcing = Forcing(np.zeros(3), np.zeros(3), np.zeros(3))
@@ -52,7 +53,8 @@ def _one_vehicle(x, action, action_type, fp, gains, veh, obstacles, t, dt, subst
         if action_type == ACTION_VELOCITY:
             v_cmd = action[0:3].copy()
             if velocity_shield:
-                v_safe, _ = velocity_filter(x, t, v_cmd, zero3, obstacles, known, fp, kv_over_m, h, act, flags)
+                v_safe, _ = velocity_filter_into(x, t, v_cmd, zero3, obstacles, known, fp, kv_over_m, h, act, flags,
+                                                 shield_work)
                 c = np.sqrt(np.sum((v_safe - v_cmd) ** 2))
                 correction, changed = max(correction, c), changed or c > 1e-12
                 v_cmd = v_safe
