@@ -300,7 +300,8 @@ def velocity_filter_into(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_ou
     h, inside, lo, hi, u = work.h, work.inside, work.lo, work.hi, work.u
     velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside)
     drop_unknown(known, G, b, h, inside)
-    h_out[:] = h[:h_out.shape[0]]
+    for i in range(h_out.shape[0]):  # not h_out[:] = ...: numba's slice assignment allocates a copy
+        h_out[i] = h[i]
     floats, flags, indices = work.qp_floats, work.qp_flags, work.qp_indices
     status, slack = solve_projection_qp_into(v_nom, G, b, lo, hi, fp.slack_weight, u, floats, flags, indices)
     biased, tie = tie_break_nominal(x, t, v_nom, G, u, b, obstacles, fp)

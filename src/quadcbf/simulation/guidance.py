@@ -69,10 +69,18 @@ def new_state(start_position_m: np.ndarray) -> GuidanceState:
 
 
 @njit(cache=True)
+def copy_row(table, k, out):
+    """out[:] = table[k], element by element (numba's slice assignment copies its source first, a heap
+    allocation every tick)."""
+    for c in range(out.shape[0]):
+        out[c] = table[k, c]
+
+
+@njit(cache=True)
 def _path_reference(k, t, x_hat, gp, gd, gs, obstacles, known, safe_extra_m, ref_out):
     lag = gs.lag_s[0]
     if lag == 0.0:
-        gs.raw[:] = gd.table[k]
+        copy_row(gd.table, k, gs.raw)
     else:
         sample_pieces(gd.breaks, gd.coeffs, t - lag, gs.raw)
     speed2 = 0.0
@@ -182,7 +190,7 @@ def guidance_tick(k, t, x_hat, x_true, gains, gp, gd, gs, obstacles, known, safe
         if gp.mode == GUIDE_PATH:
             sigma = _path_reference(k, t, x_hat, gp, gd, gs, obstacles, known, safe_extra_m, ref_out)
         else:
-            ref_out[:] = gd.table[k]
+            copy_row(gd.table, k, ref_out)
             for a in range(3):
                 gs.e_x[a] = x_hat[a] - ref_out[REF_POS + a]
         nominal_velocity_into(x_hat, ref_out, gains, v_nom_out)
