@@ -1,4 +1,10 @@
-"""Small rotation helpers shared by dynamics, control and safety (compiled, pure functions).
+"""The small-vector and rotation library of the whole package (compiled, pure functions).
+
+3-vectors two ways, one set of names: ``add``, ``sub``, ``scale``, ``cross``, ``mat_vec``, ``mat_t_vec``,
+``tup`` take arrays or tuples and return 3-tuples, which numba keeps in registers (the per-tick kernels use
+them: every small numpy array is a heap allocation); ``cross3``, ``mv3``, ``mtv3``, ``mm3`` and ``vee`` return
+arrays, for code off the per-tick path; ``dot3`` and ``norm3`` take either. A matrix for the tuple
+functions is its three columns.
 
 Rotation matrices map body (FLU) to world (ENU). Euler angles are roll-pitch-yaw about
 fixed x-y-z (R = Rz(yaw) Ry(pitch) Rx(roll)), in radians.
@@ -21,7 +27,8 @@ def vee(S: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b as an array."""
     out = np.empty(3)
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
@@ -29,14 +36,58 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
-def dot3(a: np.ndarray, b: np.ndarray) -> float:
+@njit(cache=True, inline="always")
+def dot3(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True)
-def norm3(a: np.ndarray) -> float:
+@njit(cache=True, inline="always")
+def norm3(a) -> float:
     return np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+@njit(cache=True, inline="always")
+def tup(a):
+    return (a[0], a[1], a[2])
+
+
+@njit(cache=True, inline="always")
+def arr(a):
+    out = np.empty(3)
+    out[0], out[1], out[2] = a
+    return out
+
+
+@njit(cache=True, inline="always")
+def add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit(cache=True, inline="always")
+def sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@njit(cache=True, inline="always")
+def scale(s, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
+@njit(cache=True, inline="always")
+def cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True, inline="always")
+def mat_t_vec(c0, c1, c2, v):
+    """M^T v for M with columns c0, c1, c2."""
+    return (dot3(c0, v), dot3(c1, v), dot3(c2, v))
+
+
+@njit(cache=True, inline="always")
+def mat_vec(c0, c1, c2, v):
+    """M v for M with columns c0, c1, c2."""
+    return add(add(scale(v[0], c0), scale(v[1], c1)), scale(v[2], c2))
 
 
 @njit(cache=True)
@@ -75,7 +126,7 @@ def orthonormalize(R: np.ndarray) -> np.ndarray:
     Quadratically convergent: a drift of 1e-8 per step leaves 1e-16 after the step.
     """
     a, b, c = R[:, 0], R[:, 1], R[:, 2]
-    bc, ca, ab = cross(b, c), cross(c, a), cross(a, b)
+    bc, ca, ab = cross3(b, c), cross3(c, a), cross3(a, b)
     det = a[0] * bc[0] + a[1] * bc[1] + a[2] * bc[2]
     out = np.empty((3, 3))
     for i in range(3):

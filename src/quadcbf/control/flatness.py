@@ -5,7 +5,7 @@ psi, psi', psi'', this builds R_d = [b1d b2d b3d] as in Lee et al. (2010):
     b3d = F/|F|,  b1c = [cos psi, sin psi, 0],  b2d = b3d x b1c / |b3d x b1c|,  b1d = b2d x b3d
 and differentiates it exactly, giving Omega_d = vee(R_d^T R_d') and
 Omega_d' = vee(R_d^T R_d'' - hat(Omega_d)^2). With F' = m j_d and F'' = m s_d this is the
-differential-flatness feed-forward of Mellinger & Kumar (2011). Vectors are tuples (vec3.py).
+differential-flatness feed-forward of Mellinger & Kumar (2011). Vectors are tuples (V.py).
 """
 
 from __future__ import annotations
@@ -13,15 +13,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf import vec3 as V
+from quadcbf import math3d as V
 
 
 @njit(cache=True)
 def unit_derivatives(u, u1, u2):
     """n = u/|u| and its first two time derivatives, for u with derivatives u1, u2 (tuples)."""
-    nu = V.norm(u)
-    k1 = V.dot(u, u1) / nu**3
-    k2 = (V.dot(u1, u1) + V.dot(u, u2)) / nu**3 - 3.0 * V.dot(u, u1) ** 2 / nu**5
+    nu = V.norm3(u)
+    k1 = V.dot3(u, u1) / nu**3
+    k2 = (V.dot3(u1, u1) + V.dot3(u, u2)) / nu**3 - 3.0 * V.dot3(u, u1) ** 2 / nu**5
     n = V.scale(1.0 / nu, u)
     n1 = V.sub(V.scale(1.0 / nu, u1), V.scale(k1, u))
     n2 = V.sub(V.sub(V.scale(1.0 / nu, u2), V.scale(2.0 * k1, u1)), V.scale(k2, u))
@@ -36,7 +36,7 @@ def attitude_from_force(F, F1, F2, yaw, yaw_rate, yaw_acc, b3_fallback, b1_fallb
     (no feed-forward); b3d parallel to the heading keeps the current first body axis.
     """
     zero = (0.0, 0.0, 0.0)
-    if V.norm(F) < 1e-9:
+    if V.norm3(F) < 1e-9:
         b3, b31, b32 = b3_fallback, zero, zero
     else:
         b3, b31, b32 = unit_derivatives(F, F1, F2)
@@ -45,7 +45,7 @@ def attitude_from_force(F, F1, F2, yaw, yaw_rate, yaw_acc, b3_fallback, b1_fallb
     b1c1 = (-s * yaw_rate, c * yaw_rate, 0.0)
     b1c2 = (-s * yaw_acc - c * yaw_rate**2, c * yaw_acc - s * yaw_rate**2, 0.0)
     C = V.cross(b3, b1c)
-    if V.norm(C) < 1e-6:
+    if V.norm3(C) < 1e-6:
         b1c, b1c1, b1c2 = b1_fallback, zero, zero
         C = V.cross(b3, b1c)
     C1 = V.add(V.cross(b31, b1c), V.cross(b3, b1c1))
@@ -55,13 +55,13 @@ def attitude_from_force(F, F1, F2, yaw, yaw_rate, yaw_acc, b3_fallback, b1_fallb
     b11 = V.add(V.cross(b21, b3), V.cross(b2, b31))
     b12 = V.add(V.add(V.cross(b22, b3), V.scale(2.0, V.cross(b21, b31))), V.cross(b2, b32))
     # Omega_d = vee(R_d^T R_d'): with columns b_i, (R_d^T R_d')_{ij} = b_i . b_j'
-    wx = 0.5 * (V.dot(b3, b21) - V.dot(b2, b31))
-    wy = 0.5 * (V.dot(b1, b31) - V.dot(b3, b11))
-    wz = 0.5 * (V.dot(b2, b11) - V.dot(b1, b21))
+    wx = 0.5 * (V.dot3(b3, b21) - V.dot3(b2, b31))
+    wy = 0.5 * (V.dot3(b1, b31) - V.dot3(b3, b11))
+    wz = 0.5 * (V.dot3(b2, b11) - V.dot3(b1, b21))
     # Omega_d' = vee(R_d^T R_d''), since hat(Omega_d)^2 is symmetric and drops out of vee
-    ax = 0.5 * (V.dot(b3, b22) - V.dot(b2, b32))
-    ay = 0.5 * (V.dot(b1, b32) - V.dot(b3, b12))
-    az = 0.5 * (V.dot(b2, b12) - V.dot(b1, b22))
+    ax = 0.5 * (V.dot3(b3, b22) - V.dot3(b2, b32))
+    ay = 0.5 * (V.dot3(b1, b32) - V.dot3(b3, b12))
+    az = 0.5 * (V.dot3(b2, b12) - V.dot3(b1, b22))
     return b1, b2, b3, (wx, wy, wz), (ax, ay, az)
 
 

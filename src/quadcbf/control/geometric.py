@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf import vec3 as V
+from quadcbf import math3d as V
 from quadcbf.control.allocation import allocate_thrusts_into, thrusts_to_rotor_speeds_into
 from quadcbf.control.flatness import attitude_from_force
 from quadcbf.trajectories.base import (  # the reference row's columns, also re-exported from here
@@ -111,7 +111,7 @@ def attitude_control(x, F, ref_row, gains, veh):
         if gains.drag_feedforward:  # derivative of the drag feed-forward along the reference
             F1 = V.add(F1, _drag_world(r0, r1, r2, veh.drag_body, V.tup(ref_row[REF_ACC:REF_ACC + 3])))
             F2 = V.add(F2, _drag_world(r0, r1, r2, veh.drag_body, V.tup(ref_row[REF_JERK:REF_JERK + 3])))
-        fade = min(1.0, (V.norm(Ft) / (FEEDFORWARD_FADE_WEIGHTS * m * GRAVITY_M_S2)) ** 2)
+        fade = min(1.0, (V.norm3(Ft) / (FEEDFORWARD_FADE_WEIGHTS * m * GRAVITY_M_S2)) ** 2)
         F1, F2 = V.scale(fade, F1), V.scale(fade, F2)
         yaw_rate, yaw_acc = ref_row[REF_YAW_RATE], ref_row[REF_YAW_ACC]
     else:
@@ -119,11 +119,11 @@ def attitude_control(x, F, ref_row, gains, veh):
         yaw_rate, yaw_acc = 0.0, 0.0
     d0, d1, d2, omega_d, omega_d_dot = attitude_from_force(Ft, F1, F2, ref_row[REF_YAW], yaw_rate, yaw_acc,
                                                            r2, r0)
-    f = V.dot(Ft, r2)
+    f = V.dot3(Ft, r2)
     # e_R = 1/2 vee(Rd^T R - R^T Rd); (Rd^T R)_{ij} = d_i . r_j
-    e_R = (0.5 * (V.dot(d2, r1) - V.dot(d1, r2)),
-           0.5 * (V.dot(d0, r2) - V.dot(d2, r0)),
-           0.5 * (V.dot(d1, r0) - V.dot(d0, r1)))
+    e_R = (0.5 * (V.dot3(d2, r1) - V.dot3(d1, r2)),
+           0.5 * (V.dot3(d0, r2) - V.dot3(d2, r0)),
+           0.5 * (V.dot3(d1, r0) - V.dot3(d0, r1)))
     # R^T Rd Omega_d: Rd Omega_d in the world, then into the body
     w_d = V.mat_t_vec(r0, r1, r2, V.mat_vec(d0, d1, d2, omega_d))
     w_d_dot = V.mat_t_vec(r0, r1, r2, V.mat_vec(d0, d1, d2, omega_d_dot))

@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf import vec3
+from quadcbf import math3d as V
 
 # Smoothing of |v_rel| in the collision cone, sqrt(|v_rel|^2 + eps^2). It keeps the row's normal
 # well defined near v_rel = 0 (where v_rel/|v_rel| would jump) and stays safe: a head-on approach
@@ -48,11 +48,11 @@ SMOOTHING_EPS_M_S = 0.5
 def collision_cone(p_rel, v_rel, r, eps):
     """h, dh/dp_rel, dh/dv_rel of the collision-cone barrier (requires |p_rel| > r); arrays or 3-tuples in,
     3-tuples out (no allocation: the rows call it every tick)."""
-    s = np.sqrt(vec3.dot(p_rel, p_rel) - r * r)
-    vn = np.sqrt(vec3.dot(v_rel, v_rel) + eps * eps)
-    h = vec3.dot(p_rel, v_rel) + vn * s
-    dh_dp = vec3.add(v_rel, vec3.scale(vn / s, p_rel))
-    dh_dv = vec3.add(p_rel, vec3.scale(s / vn, v_rel))
+    s = np.sqrt(V.dot3(p_rel, p_rel) - r * r)
+    vn = np.sqrt(V.dot3(v_rel, v_rel) + eps * eps)
+    h = V.dot3(p_rel, v_rel) + vn * s
+    dh_dp = V.add(v_rel, V.scale(vn / s, p_rel))
+    dh_dv = V.add(p_rel, V.scale(s / vn, v_rel))
     return h, dh_dp, dh_dv
 
 
@@ -64,17 +64,17 @@ def cone_condition(p_rel, v_rel, r, kappa, eps, normalized):
     h, dh_dp, dh_dv = collision_cone(p_rel, v_rel, r, eps)
     g = dh_dv
     if normalized:
-        vn2 = vec3.dot(v_rel, v_rel) + eps * eps
-        g = vec3.sub(dh_dv, vec3.scale(h / vn2, v_rel))
-    return h, g, vec3.dot(dh_dp, v_rel) + kappa * h
+        vn2 = V.dot3(v_rel, v_rel) + eps * eps
+        g = V.sub(dh_dv, V.scale(h / vn2, v_rel))
+    return h, g, V.dot3(dh_dp, v_rel) + kappa * h
 
 
 @njit(cache=True)
 def distance_condition(p_rel, v_rel, r, kappa):
     """(h0, g, c0) of the second-order distance condition g . a_rel + c0 >= 0 (g a 3-tuple)."""
-    h0 = vec3.dot(p_rel, p_rel) - r * r
-    pv = vec3.dot(p_rel, v_rel)
-    return h0, vec3.scale(2.0, p_rel), 2.0 * vec3.dot(v_rel, v_rel) + 4.0 * kappa * pv + kappa * kappa * h0
+    h0 = V.dot3(p_rel, p_rel) - r * r
+    pv = V.dot3(p_rel, v_rel)
+    return h0, V.scale(2.0, p_rel), 2.0 * V.dot3(v_rel, v_rel) + 4.0 * kappa * pv + kappa * kappa * h0
 
 
 @njit(cache=True)
@@ -84,14 +84,14 @@ def escape_condition(p_rel, v_rel, direction, kappa, v_escape):
     ``direction`` is the unit vector from the vehicle towards the obstacle's nearest axis point.
     The returned h is the separation rate minus v_escape (negative while escaping).
     """
-    rate = vec3.dot(direction, v_rel)
-    return rate - v_escape, vec3.tup(direction), kappa * (rate - v_escape)
+    rate = V.dot3(direction, v_rel)
+    return rate - v_escape, V.tup(direction), kappa * (rate - v_escape)
 
 
 @njit(cache=True)
 def unit_or_fallback(p, fallback):
     """p/|p| as a 3-tuple, or the unit ``fallback`` (a 3-tuple) when p is too short to have a direction."""
-    n = vec3.norm(p)
+    n = V.norm3(p)
     if n < 1e-9:
-        return vec3.tup(fallback)
+        return V.tup(fallback)
     return (p[0] / n, p[1] / n, p[2] / n)

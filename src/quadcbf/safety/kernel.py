@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from quadcbf.math3d import cross, norm3
+from quadcbf.math3d import cross3, norm3
 from quadcbf.safety.box import face_bias, hides_target
 from quadcbf.safety.config import KIND_DISTANCE, FilterParams  # noqa: F401  (FilterParams re-exported)
 from quadcbf.safety.obstacles import BOX, COL_AXIS, COL_CENTER, COL_SHAPE, COL_VELOCITY, CYLINDER
@@ -52,9 +52,9 @@ N_FLAGS = 4
 @njit(cache=True)
 def right_of(p_rel):
     """Unit vector to the right of the line of sight p_rel (deadlock tie-break direction)."""
-    d = cross(p_rel, np.array([0.0, 0.0, 1.0]))
+    d = cross3(p_rel, np.array([0.0, 0.0, 1.0]))
     if norm3(d) < 1e-6 * max(norm3(p_rel), 1e-9):
-        d = cross(p_rel, np.array([1.0, 0.0, 0.0]))
+        d = cross3(p_rel, np.array([1.0, 0.0, 0.0]))
     n = norm3(d)
     if n < 1e-12:
         return np.array([0.0, -1.0, 0.0])
@@ -70,7 +70,7 @@ def tie_break_direction(p_rel, P, obstacle):
     right = right_of(p_rel)
     if P[0, 0] + P[1, 1] + P[2, 2] > 2.5:  # sphere, or beyond a cylinder's end
         return right
-    d = cross(p_rel, obstacle[COL_AXIS:COL_AXIS + 3])
+    d = cross3(p_rel, obstacle[COL_AXIS:COL_AXIS + 3])
     n = norm3(d)
     if n < 1e-9:
         return right

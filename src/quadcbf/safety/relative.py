@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf import vec3
+from quadcbf import math3d as V
 from quadcbf.safety.barriers import SMOOTHING_EPS_M_S
 from quadcbf.safety.box import box_relative_state
 from quadcbf.safety.obstacles import (
@@ -54,7 +54,7 @@ def relative_state(q, q_dot, obstacle, t, safe_extra_m, use_cone):
     The arrays of ``relative_tuples``, for callers off the per-tick path.
     """
     p_rel, v_rel, P, radius, fallback = relative_tuples(q, q_dot, obstacle, t, safe_extra_m, use_cone)
-    return vec3.arr(p_rel), vec3.arr(v_rel), matrix_array(P), radius, fallback
+    return V.arr(p_rel), V.arr(v_rel), matrix_array(P), radius, fallback
 
 
 @njit(cache=True)
@@ -64,7 +64,7 @@ def relative_tuples(q, q_dot, obstacle, t, safe_extra_m, use_cone):
     if obstacle[COL_SHAPE] == BOX:
         p_arr, v_arr, P_arr, fallback = box_relative_state(q, q_dot, obstacle, t, safe_extra_m, use_cone,
                                                            SMOOTHING_EPS_M_S)
-        return vec3.tup(p_arr), vec3.tup(v_arr), matrix_tuple(P_arr), obstacle[COL_RADIUS], fallback
+        return V.tup(p_arr), V.tup(v_arr), matrix_tuple(P_arr), obstacle[COL_RADIUS], fallback
     vel = (obstacle[COL_VELOCITY], obstacle[COL_VELOCITY + 1], obstacle[COL_VELOCITY + 2])
     c = (obstacle[COL_CENTER] + t * vel[0], obstacle[COL_CENTER + 1] + t * vel[1],
          obstacle[COL_CENTER + 2] + t * vel[2])
@@ -73,17 +73,17 @@ def relative_tuples(q, q_dot, obstacle, t, safe_extra_m, use_cone):
     P = IDENTITY9
     if obstacle[COL_SHAPE] == CYLINDER:
         n = (obstacle[COL_AXIS], obstacle[COL_AXIS + 1], obstacle[COL_AXIS + 2])
-        axial = -vec3.dot(n, p_rel)  # coordinate of q along the axis, from the centre
-        closing = -np.sign(axial) * vec3.dot(n, (q_dot[0] - vel[0], q_dot[1] - vel[1], q_dot[2] - vel[2]))
+        axial = -V.dot3(n, p_rel)  # coordinate of q along the axis, from the centre
+        closing = -np.sign(axial) * V.dot3(n, (q_dot[0] - vel[0], q_dot[1] - vel[1], q_dot[2] - vel[2]))
         half = obstacle[COL_HALF_HEIGHT] + safe_extra_m  # closing: the axial speed towards the middle
         if abs(axial) <= half + CAP_LEAD_S * max(closing, 0.0):  # the switch, led by the closing speed
             P = (1.0 - n[0] * n[0], 0.0 - n[0] * n[1], 0.0 - n[0] * n[2],
                  0.0 - n[1] * n[0], 1.0 - n[1] * n[1], 0.0 - n[1] * n[2],
                  0.0 - n[2] * n[0], 0.0 - n[2] * n[1], 1.0 - n[2] * n[2])
-            p_rel = vec3.add(p_rel, vec3.scale(axial, n))  # P p_rel: the axial part removed
-            v_rel = vec3.sub(v_rel, vec3.scale(vec3.dot(n, v_rel), n))
+            p_rel = V.add(p_rel, V.scale(axial, n))  # P p_rel: the axial part removed
+            v_rel = V.sub(v_rel, V.scale(V.dot3(n, v_rel), n))
         else:
-            p_rel = vec3.add(p_rel, vec3.scale(np.sign(axial) * half, n))
+            p_rel = V.add(p_rel, V.scale(np.sign(axial) * half, n))
     return p_rel, v_rel, P, obstacle[COL_RADIUS], fallback_direction(obstacle)
 
 
@@ -120,6 +120,6 @@ def fallback_direction(obstacle):
     if obstacle[COL_SHAPE] == CYLINDER:
         n = (obstacle[COL_AXIS], obstacle[COL_AXIS + 1], obstacle[COL_AXIS + 2])
         e = (1.0, 0.0, 0.0) if abs(n[0]) < 0.9 else (0.0, 1.0, 0.0)
-        d = vec3.sub(e, vec3.scale(vec3.dot(e, n), n))
-        return vec3.scale(1.0 / vec3.norm(d), d)
+        d = V.sub(e, V.scale(V.dot3(e, n), n))
+        return V.scale(1.0 / V.norm3(d), d)
     return (1.0, 0.0, 0.0)

@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf import vec3
-from quadcbf.math3d import cross, dot3, mm3, mtv3, mv3
+from quadcbf import math3d as V
+from quadcbf.math3d import cross3, dot3, mm3, mtv3, mv3
 from quadcbf.safety.barriers import (
     SMOOTHING_EPS_M_S,
     cone_condition,
@@ -52,7 +52,7 @@ def barrier_gradient(p_rel, v_rel, P, r, use_cone, kappa, fallback, normalized=F
     """(P g, c0, h, inside): the condition (P g) . a_rel + c0 >= 0 for one obstacle (fallback: the escape
     direction when p_rel has none, relative.relative_state). p_rel, v_rel and P g are 3-tuples, P a row-major
     9-tuple (relative.relative_tuples)."""
-    inside = vec3.norm(p_rel) <= r
+    inside = V.norm3(p_rel) <= r
     if inside:
         direction = unit_or_fallback(p_rel, fallback)
         h, g, c0 = escape_condition(p_rel, v_rel, direction, max(kappa, ESCAPE_GAIN_1_S), ESCAPE_SPEED_M_S)
@@ -189,7 +189,7 @@ def velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside):
                     h[i], inside[i] = hi, ins
             else:
                 gP, c0, _, _ = barrier_row(p, v, obstacles, i, t, fp, 0.0, False, fp.robust_kappa, True)
-            write_normalised(G, b, block * geometric + i, vec3.scale(beta * kv_over_m, gP), vec3.dot(gP, alpha) + c0)
+            write_normalised(G, b, block * geometric + i, V.scale(beta * kv_over_m, gP), V.dot3(gP, alpha) + c0)
 
 
 @njit(cache=True)
@@ -200,11 +200,11 @@ def offset_point_dynamics(x, offset_l, veh):
     J, Jinv, m = veh.inertia_kg_m2, veh.inertia_inv, veh.mass_kg
     e3 = np.array([0.0, 0.0, 1.0])
     q = x[0:3] + offset_l * R[:, 2]
-    q_dot = v + offset_l * mv3(R, cross(omega, e3))
+    q_dot = v + offset_l * mv3(R, cross3(omega, e3))
     a0 = mv3(R, -veh.drag_body * mtv3(R, v)) / m
     a0[2] -= GRAVITY_M_S2
-    a0 += offset_l * mv3(R, cross(omega, cross(omega, e3)))
-    a0 += offset_l * mv3(R, cross(e3, mv3(Jinv, cross(omega, mv3(J, omega)))))
+    a0 += offset_l * mv3(R, cross3(omega, cross3(omega, e3)))
+    a0 += offset_l * mv3(R, cross3(e3, mv3(Jinv, cross3(omega, mv3(J, omega)))))
     hat_e3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     RJ = mm3(R, mm3(hat_e3, Jinv))  # R hat(e3) J^-1
     A = veh.allocation
