@@ -50,3 +50,7 @@ def test_a_c3bf_tick_allocates_only_when_the_tie_break_acts(counting):
     assert 0.02 < tie_share < 0.3  # the mission does exercise the tie-break
     # Before the allocation-free rows, QP work and controller: 71 per tick.
     assert per_tick("c3bf") <= 40 * tie_share
+
+
+def test_a_rotor_filter_tick_allocates_only_its_wrench(counting):
+    assert per_tick("c3bf-rotor") <= 1.0  # the filtered thrusts' wrench, A f (numba's matrix product)

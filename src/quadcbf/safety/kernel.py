@@ -22,8 +22,6 @@ Hard cases (each reported per step through the returned flags):
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 from numba import njit
 
@@ -31,9 +29,10 @@ from quadcbf.math3d import cross3, norm3
 from quadcbf.safety.box import face_bias, hides_target
 from quadcbf.safety.config import KIND_DISTANCE, FilterParams  # noqa: F401  (FilterParams re-exported)
 from quadcbf.safety.obstacles import BOX, COL_AXIS, COL_CENTER, COL_SHAPE, COL_VELOCITY, CYLINDER
-from quadcbf.safety.qp import STATUS_SOLVED, qp_workspace, solve_projection_qp, solve_projection_qp_into
+from quadcbf.safety.qp import STATUS_SOLVED, solve_projection_qp_into
 from quadcbf.safety.relative import relative_state
-from quadcbf.safety.rows import rotor_rows, row_count, velocity_rows, velocity_rows_into
+from quadcbf.safety.rows import rotor_rows, rotor_rows_into, row_count, velocity_rows, velocity_rows_into
+from quadcbf.safety.workspace import RotorWork, VelocityWork, rotor_work, velocity_work  # noqa: F401  (re-exported)
 
 STALL_MIN_SPEED_M_S = 0.2
 STALL_RATIO = 0.25
@@ -254,33 +253,6 @@ def rotor_problem(x, t, obstacles, known, fp, veh):
     return G, b, h, inside, lo, hi
 
 
-class VelocityWork(NamedTuple):
-    """The velocity filter's arrays, allocated once per flight (velocity_work): its rows, barrier values and
-    inside flags (rows.velocity_rows_into), the speed box, the command, and the QP's workspace."""
-
-    G: np.ndarray  # (rows, 3)
-    b: np.ndarray  # (rows,)
-    h: np.ndarray  # (geometric,)
-    inside: np.ndarray  # (geometric,) bool
-    lo: np.ndarray  # (3,) -v_max
-    hi: np.ndarray  # (3,) +v_max
-    u: np.ndarray  # (3,) the safe command
-    qp_floats: np.ndarray  # qp.qp_workspace(rows, 3)
-    qp_flags: np.ndarray
-    qp_indices: np.ndarray
-
-
-@njit(cache=True)
-def velocity_work(m, fp):
-    """A VelocityWork for m obstacles and these filter settings: room for the most rows they can need
-    (rows.row_count with the robust blocks, which a live estimate bound switches on during the flight)."""
-    geometric, blocks = row_count(m, fp)
-    rows = geometric * max(blocks, 2 * (2 if fp.gain_error > 0.0 else 1))
-    floats, flags, indices = qp_workspace(rows, 3)
-    return VelocityWork(np.zeros((rows, 3)), np.zeros(rows), np.zeros(geometric), np.zeros(geometric, dtype=np.bool_),
-                        np.full(3, -fp.v_max_m_s), np.full(3, fp.v_max_m_s), np.zeros(3), floats, flags, indices)
-
-
 @njit(cache=True)
 def velocity_filter(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_out, active_out, flags_out):
     """Safe commanded velocity for a nominal one; writes h, active rows and flags in place.
@@ -317,9 +289,23 @@ def rotor_filter(x, t, thrusts_nom, obstacles, known, fp, veh, h_out, active_out
 
     ``known`` as for velocity_filter. Returns (thrusts, slack).
     """
-    G, b, h, inside, lo, hi = rotor_problem(x, t, obstacles, known, fp, veh)
-    h_out[:] = h[:h_out.shape[0]]
-    f, status, slack = solve_projection_qp(thrusts_nom, G, b, lo, hi, fp.slack_weight)
+    return rotor_filter_into(x, t, thrusts_nom, obstacles, known, fp, veh, h_out, active_out, flags_out,
+                             rotor_work(obstacles.shape[0], fp, veh))
+
+
+@njit(cache=True)
+def rotor_filter_into(x, t, thrusts_nom, obstacles, known, fp, veh, h_out, active_out, flags_out, work):
+    """rotor_filter on the flight's RotorWork ``work``; returns (f, slack) with f = work.f (the next call
+    overwrites it). Allocates nothing."""
+    geometric, blocks = row_count(obstacles.shape[0], fp)
+    G, b = work.G[:geometric * blocks], work.b[:geometric * blocks]
+    h, inside, f = work.h, work.inside, work.f
+    rotor_rows_into(x, t, obstacles, fp, veh, G, b, h, inside, work.Gq, work.H, work.RJ)
+    drop_unknown(known, G, b, h, inside)
+    for i in range(h_out.shape[0]):
+        h_out[i] = h[i]
+    status, slack = solve_projection_qp_into(thrusts_nom, G, b, work.lo, work.hi, fp.slack_weight, f,
+                                             work.qp_floats, work.qp_flags, work.qp_indices)
     mark_outcome(G, b, f, thrusts_nom, inside, status, False, active_out, flags_out)
     return f, slack
 

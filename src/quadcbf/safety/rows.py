@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from quadcbf import math3d as V
-from quadcbf.math3d import cross3, dot3, mm3, mtv3, mv3
+from quadcbf.math3d import dot3
 from quadcbf.safety.barriers import (
     SMOOTHING_EPS_M_S,
     cone_condition,
@@ -194,40 +194,72 @@ def velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside):
 
 @njit(cache=True)
 def offset_point_dynamics(x, offset_l, veh):
-    """q, q', and the affine map q'' = a0 + G_q f of the offset point q = p + l R e3."""
+    """q, q', and the affine map q'' = a0 + G_q f of the offset point q = p + l R e3 (q, q', a0 as arrays)."""
+    Gq, H, RJ = np.empty((3, 4)), np.empty((3, 3)), np.empty((3, 3))
+    q, q_dot, a0 = offset_point_into(x, offset_l, veh, Gq, H, RJ)
+    return V.arr(q), V.arr(q_dot), V.arr(a0), Gq
+
+
+@njit(cache=True)
+def offset_point_into(x, offset_l, veh, Gq, H, RJ):
+    """offset_point_dynamics with q, q', a0 as 3-tuples and G_q written into ``Gq`` (3, 4), through the scratch
+    H = hat(e3) J^-1 and RJ = R H (3, 3): the rotor filter's per-tick form, allocating nothing."""
     R = x[6:15].reshape(3, 3)
-    v, omega = x[3:6], x[15:18]
+    r0, r1, r2 = (x[6], x[9], x[12]), (x[7], x[10], x[13]), (x[8], x[11], x[14])  # columns of R
+    v, omega = (x[3], x[4], x[5]), (x[15], x[16], x[17])
     J, Jinv, m = veh.inertia_kg_m2, veh.inertia_inv, veh.mass_kg
-    e3 = np.array([0.0, 0.0, 1.0])
-    q = x[0:3] + offset_l * R[:, 2]
-    q_dot = v + offset_l * mv3(R, cross3(omega, e3))
-    a0 = mv3(R, -veh.drag_body * mtv3(R, v)) / m
-    a0[2] -= GRAVITY_M_S2
-    a0 += offset_l * mv3(R, cross3(omega, cross3(omega, e3)))
-    a0 += offset_l * mv3(R, cross3(e3, mv3(Jinv, cross3(omega, mv3(J, omega)))))
-    hat_e3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    RJ = mm3(R, mm3(hat_e3, Jinv))  # R hat(e3) J^-1
+    j0, j1, j2 = (J[0, 0], J[1, 0], J[2, 0]), (J[0, 1], J[1, 1], J[2, 1]), (J[0, 2], J[1, 2], J[2, 2])
+    i0, i1, i2 = ((Jinv[0, 0], Jinv[1, 0], Jinv[2, 0]), (Jinv[0, 1], Jinv[1, 1], Jinv[2, 1]),
+                  (Jinv[0, 2], Jinv[1, 2], Jinv[2, 2]))
+    e3 = (0.0, 0.0, 1.0)
+    q = (x[0] + offset_l * R[0, 2], x[1] + offset_l * R[1, 2], x[2] + offset_l * R[2, 2])
+    q_dot = V.add(v, V.scale(offset_l, V.mat_vec(r0, r1, r2, V.cross(omega, e3))))
+    drag, body_v = veh.drag_body, V.mat_t_vec(r0, r1, r2, v)
+    a0 = V.mat_vec(r0, r1, r2, ((-drag[0]) * body_v[0], (-drag[1]) * body_v[1], (-drag[2]) * body_v[2]))
+    a0 = (a0[0] / m, a0[1] / m, a0[2] / m - GRAVITY_M_S2)
+    a0 = V.add(a0, V.scale(offset_l, V.mat_vec(r0, r1, r2, V.cross(omega, V.cross(omega, e3)))))
+    gyro = V.mat_vec(i0, i1, i2, V.cross(omega, V.mat_vec(j0, j1, j2, omega)))
+    a0 = V.add(a0, V.scale(offset_l, V.mat_vec(r0, r1, r2, V.cross(e3, gyro))))
+    _mm3_into(HAT_E3, Jinv, H)
+    _mm3_into(R, H, RJ)  # R hat(e3) J^-1
     A = veh.allocation
-    Gq = np.empty((3, 4))
     for i in range(3):
         for j in range(4):
             Gq[i, j] = R[i, 2] / m - offset_l * (RJ[i, 0] * A[1, j] + RJ[i, 1] * A[2, j] + RJ[i, 2] * A[3, j])
-    return q, q_dot, a0, Gq
+    return q, q_dot, a0
+
+
+HAT_E3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+@njit(cache=True)
+def _mm3_into(A, B, out):
+    """out = A @ B for 3x3 matrices, in math3d.mm3's order."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
 
 
 @njit(cache=True)
 def rotor_rows(x, t, obstacles, fp, veh):
     """Rows on the four rotor thrusts (as velocity_rows) for the offset point q = p + l R e3, whose safe
     radius grows by l; the gain interval scales the thrusts' effect, q'' = a0 + beta G_q f."""
-    m = obstacles.shape[0]
-    geometric, blocks = row_count(m, fp)
+    geometric, blocks = row_count(obstacles.shape[0], fp)
     G = np.zeros((geometric * blocks, 4))
     b = np.zeros(geometric * blocks)
     h = np.zeros(geometric)
     inside = np.zeros(geometric, dtype=np.bool_)
-    q, q_dot, a0, Gq = offset_point_dynamics(x, fp.offset_l_m, veh)
+    rotor_rows_into(x, t, obstacles, fp, veh, G, b, h, inside, np.empty((3, 4)), np.empty((3, 3)), np.empty((3, 3)))
+    return G, b, h, inside
+
+
+@njit(cache=True)
+def rotor_rows_into(x, t, obstacles, fp, veh, G, b, h, inside, Gq, H, RJ):
+    """rotor_rows into arrays of exactly its shapes, with offset_point_into's scratch (Gq, H, RJ)."""
+    m = obstacles.shape[0]
+    geometric, blocks = row_count(m, fp)
+    q, q_dot, a0 = offset_point_into(x, fp.offset_l_m, veh, Gq, H, RJ)
     lift = fp.offset_l_m
-    row = np.empty(4)
     for block in range(blocks):  # a_rel = -a0 - beta G_q f
         own, beta = block_spec(block, fp)
         for i in range(geometric):
@@ -238,8 +270,13 @@ def rotor_rows(x, t, obstacles, fp, veh):
                     h[i], inside[i] = hi, ins
             else:
                 gP, c0, _, _ = barrier_row(q, q_dot, obstacles, i, t, fp, lift, False, fp.robust_kappa, True)
-            for j in range(4):
-                row[j] = beta * (gP[0] * Gq[0, j] + gP[1] * Gq[1, j] + gP[2] * Gq[2, j])
             k = block * geometric + i
-            G[k], b[k] = normalised(row, c0 - dot3(gP, a0))
-    return G, b, h, inside
+            for j in range(4):
+                G[k, j] = beta * (gP[0] * Gq[0, j] + gP[1] * Gq[1, j] + gP[2] * Gq[2, j])
+            rhs = c0 - dot3(gP, a0)
+            scale = np.sqrt(G[k, 0] * G[k, 0] + G[k, 1] * G[k, 1] + G[k, 2] * G[k, 2] + G[k, 3] * G[k, 3])
+            b[k] = rhs
+            if scale > 1e-12:  # normalised's arithmetic
+                for j in range(4):
+                    G[k, j] = G[k, j] / scale
+                b[k] = rhs / scale

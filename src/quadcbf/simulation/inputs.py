@@ -17,9 +17,10 @@ from quadcbf.random_streams import STREAM_OBSTACLE_ERROR, normal
 from quadcbf.safety.config import FILTER_KINDS, SafetyConfig
 from quadcbf.safety.filters import SafetyFilter, make_filter
 from quadcbf.safety.ground import WorldConfig
-from quadcbf.safety.kernel import N_FLAGS, FilterParams, velocity_work
+from quadcbf.safety.kernel import N_FLAGS, FilterParams
 from quadcbf.safety.obstacles import COL_CENTER, pack
 from quadcbf.safety.qp import DEFAULT_SLACK_WEIGHT
+from quadcbf.safety.workspace import rotor_work, velocity_work
 from quadcbf.scenarios.limits import control_ticks
 from quadcbf.scenarios.model import Scenario
 from quadcbf.sensing.delay import delay_buffer, delay_steps
@@ -154,7 +155,8 @@ def flight_records(scenario: Scenario, filtered: bool,
     known = np.full(len(obstacles), math.isinf(scenario.sensing.detection_range_m), dtype=np.bool_)
     work = FlightWork(new_state(x0[0:3]), delay_buffer(delay, inputs.substeps), no_forcing(), known,
                       np.zeros(STATE_SIZE), np.zeros(3), turbulence_state(), np.zeros(3), workspace_array(),
-                      rk4_scratch(), np.zeros(4), np.zeros(4), np.zeros(4), velocity_work(len(obstacles), fp))
+                      rk4_scratch(), np.zeros(4), np.zeros(4), np.zeros(4), velocity_work(len(obstacles), fp),
+                      rotor_work(len(obstacles), fp, inputs.vehicle))
     turbulence_reset(work.turbulence, inputs.turbulence, inputs.wind_seed)
     estimator_reset(work.estimator[0], inputs.estimator, x0)
     return inputs, work, log

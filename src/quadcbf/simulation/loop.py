@@ -16,11 +16,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from quadcbf.control.allocation import thrusts_to_rotor_speeds
+from quadcbf.control.allocation import thrusts_to_rotor_speeds_into
 from quadcbf.control.geometric import REF_ACC, control_step_into
 from quadcbf.dynamics.rigid_body import rk4_step_into
 from quadcbf.safety.config import KIND_C3BF_ROTOR, KIND_NONE
-from quadcbf.safety.kernel import rotor_filter, velocity_filter_into
+from quadcbf.safety.kernel import rotor_filter_into, velocity_filter_into
 from quadcbf.simulation.clock import cycles
 from quadcbf.simulation.flight_stats import accumulate, finish, stats_start
 from quadcbf.simulation.tick import finish_tick, physics_forcing, sense_and_guide
@@ -92,9 +92,9 @@ def fly(inp, work, log, stats):
         thrusts_nom = thrusts  # rebound (not mutated) by a rotor-level filter
         if fp.kind == KIND_C3BF_ROTOR:
             c0 = cycles()
-            thrusts, slack = rotor_filter(x_hat, t, thrusts, inp.obstacles, work.known, fp, inp.vehicle,
-                                          log.barrier[r], log.active[r], log.flags[r])
-            rotor_cmd = thrusts_to_rotor_speeds(thrusts, inp.vehicle)
+            thrusts, slack = rotor_filter_into(x_hat, t, thrusts, inp.obstacles, work.known, fp, inp.vehicle,
+                                               log.barrier[r], log.active[r], log.flags[r], work.rotor_filter)
+            thrusts_to_rotor_speeds_into(thrusts, inp.vehicle, rotor_cmd)
             log.cycles[r] = cycles() - c0
             wrench = np.ascontiguousarray(inp.vehicle.allocation) @ thrusts
             f = wrench[0]

@@ -22,8 +22,9 @@ from quadcbf.control.integral import integral_update
 from quadcbf.disturbances.dryden import TurbulenceParams, turbulence_airspeed, turbulence_step
 from quadcbf.disturbances.pushes import push_forcing_into
 from quadcbf.dynamics.rigid_body import Forcing
-from quadcbf.safety.kernel import FilterParams, VelocityWork
+from quadcbf.safety.kernel import FilterParams
 from quadcbf.safety.surface_distance import surface_distance
+from quadcbf.safety.workspace import RotorWork, VelocityWork
 from quadcbf.sensing.delay import delay_command, delay_push
 from quadcbf.sensing.estimator import EstimatorParams, estimator_tick, position_error_bound, velocity_error_bound
 from quadcbf.simulation.guidance import (
@@ -79,7 +80,8 @@ class FlightWork(NamedTuple):
     rotor_target: np.ndarray  # (4,) its clipped rotor command
     rotor_cmd: np.ndarray  # (4,) the controller's rotor speed command of the tick (control_step_into)
     thrusts: np.ndarray  # (4,) and its rotor thrusts
-    velocity_filter: VelocityWork  # the velocity-level filter's arrays (safety/kernel.py)
+    velocity_filter: VelocityWork  # the velocity-level filter's arrays (safety/workspace.py)
+    rotor_filter: RotorWork  # the rotor-level filter's
 
 
 class FlightBuffers(NamedTuple):
