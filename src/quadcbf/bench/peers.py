@@ -1,12 +1,15 @@
-"""Peers measured side by side: RotorPy (simulator, min snap), cvxpy as the seed used it, daqp, quadprog.
+"""Peers measured side by side: RotorPy (simulator, min snap), cvxpy as the seed used it, daqp, quadprog,
+and crazyflow (JAX, bench/crazyflow_peer.py).
 
 All are optional (``pip install -e '.[bench]'``). `load` imports a peer or says why it cannot;
-a peer that is missing, or fails at run time, is skipped with its reason, never fatal.
+a peer that is missing, or fails at run time, is skipped with its reason, never fatal. A peer in
+``CHILD_PEERS`` runs in a child process only: `load` finds its modules without importing them here.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from collections.abc import Callable
 from types import ModuleType
 
@@ -24,12 +27,22 @@ PEER_MODULES = {
     "daqp": ("daqp",),
     "quadprog": ("quadprog",),
 }
+CHILD_PEERS = {"crazyflow": ("crazyflow", "jax", "mujoco")}  # never imported into this process
 ROTORPY_VEHICLE = "hummingbird"  # RotorPy ships crazyflie and hummingbird parameters; no Iris
 NO_LIMIT = 1e30
 
 
 def load(peer: str) -> tuple[ModuleType | None, str | None]:
-    """(top-level module, None) if the peer imports, else (None, reason)."""
+    """(top-level module, None) if the peer imports, else (None, reason); (None, None) for a child-process
+    peer whose modules are all found."""
+    if peer in CHILD_PEERS:
+        try:
+            missing = [name for name in CHILD_PEERS[peer] if importlib.util.find_spec(name) is None]
+        except (ImportError, ValueError) as exc:
+            missing = [f"{type(exc).__name__}: {exc}"]
+        if missing:
+            return None, f"{peer} not importable (not found: {', '.join(missing)}); install with {INSTALL_HINT}"
+        return None, None
     names = PEER_MODULES[peer]
     try:
         top = importlib.import_module(names[0])  # the top level first: a None in sys.modules blocks it

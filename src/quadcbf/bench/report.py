@@ -162,6 +162,35 @@ def _batch(results: dict) -> list[str]:
     return [*lines, ""]
 
 
+def _crazyflow(results: dict) -> list[str]:
+    c = results.get("crazyflow")
+    if not c:
+        return []
+    lines = [f"### Beside crazyflow (JAX, CPU): vehicle-steps/s at {c['rate_hz']:g} Hz physics and control", ""]
+    if not c["measured"]:
+        return [*lines, f"Not measured: {c['reason']}.", ""]
+    rows = []
+    for peer in c["peer"].values():
+        for n, e in peer["worlds"].items():
+            rows.append([f"crazyflow {peer['crazyflow']}, {c['drone']}, Mellinger cascade + RK4 first principles",
+                         n, e["dtype"], _stat(e["vehicle_steps_per_s"]), f"jit {e['jit_s']:.1f} s"])
+    o = c["ours"]
+    for name, label in (("none", "no filter"), ("c3bf", "C3BF, 3 spheres")):
+        rows.append([f"ours, compiled loop, Iris, {label} (min snap + SE(3) + RK4 + log)", "1", "float64",
+                     _stat(o["single"][name]), "-"])
+    b = o["batch"]
+    for key, how in (("one_thread", "1 thread"), ("all_threads", f"{b['cores']} threads")):
+        rows.append([f"ours, fly_many, C3BF {b['flight_s']:g} s mission flights, {how}, compiled call",
+                     str(b["flights"]), "float64", _num(b[f"{key}_kernel"]), f"end to end {_num(b[f'{key}_wall'])}"])
+    lines += _table(["simulator, one step", "vehicles", "float", "vehicle-steps/s", "note"], rows)
+    first = next(iter(c["peer"].values()))
+    lines.append(f"crazyflow: JAX {first['jax']} on {first['device']}, step({c['steps_per_call']}) per call, "
+                 f"{c['repeats']} timed calls per size after its jit warm-up (kept out of the rates); a constant "
+                 "hover setpoint, no trajectory, obstacles, filter or log. Ours: the same run, warm. "
+                 "docs/benchmarks.md says what each step computes.")
+    return [*lines, ""]
+
+
 def _minsnap(results: dict) -> list[str]:
     ms = results["minsnap"]["cases"]
     ratios = results["ratios"]["minsnap"]
@@ -243,8 +272,7 @@ def _skipped(results: dict) -> list[str]:
 def format_table(results: dict) -> str:
     """The results as Markdown: machine, one table per benchmark, targets, and what was skipped."""
     lines = ["## quadcbf benchmarks", ""]
-    for part in (_machine, _closed_loop, _filter, _breakdown, _batch, _minsnap, _imperfect, _campaign, _paper,
-                 format_ecosystem, _targets,
-                 _skipped):
+    for part in (_machine, _closed_loop, _filter, _breakdown, _batch, _crazyflow, _minsnap, _imperfect, _campaign,
+                 _paper, format_ecosystem, _targets, _skipped):
         lines += part(results)
     return "\n".join(lines).rstrip() + "\n"

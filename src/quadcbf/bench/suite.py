@@ -9,7 +9,9 @@ for 1, 3 and 8 obstacles: compiled, Python objects with active-set and OSQP, and
 quadprog on the same rows), ``minsnap`` (trajectory generation, ours and RotorPy's), ``paper`` (the
 ``quadcbf paper`` command, when a callable that runs it is given), ``tick_breakdown`` (each part of a
 control tick alone, ns per tick, beside its flop estimate: bench/breakdown.py), ``batch`` (fly_many on one
-thread, on every thread, on one process per core: bench/batch.py), ``imperfect`` (the mission with wind,
+thread, on every thread, on one process per core: bench/batch.py), ``crazyflow`` (crazyflow's JAX physics
+steps/s for one world and batches beside our loop and fly_many, in a child process: bench/crazyflow_peer.py),
+``imperfect`` (the mission with wind,
 turbulence, EKF and latency on, and with robust rows: bench/imperfect.py), ``campaign`` (a C3BF random-field
 campaign one flight at a time, on 1 worker, on all cores and on Ray: bench/campaign.py), then ``ratios``
 and ``targets``.
@@ -35,6 +37,7 @@ from quadcbf.bench.cases import (
     filter_case,
     minsnap_waypoints,
 )
+from quadcbf.bench.crazyflow_peer import crazyflow_benchmark
 from quadcbf.bench.ecosystem import ecosystem_benchmark
 from quadcbf.bench.imperfect import imperfect_benchmark
 from quadcbf.bench.machine import load_average, machine_info
@@ -228,6 +231,8 @@ def run_benchmarks(quick: bool = False, paper_command: Callable[[], object] | No
     results["tick_breakdown"] = tick_breakdown(plan.flight_s, plan.breakdown_calls, plan.filter_repeats)
     run.say(f"batch: {plan.batch_flights} C3BF flights through fly_many, 1 thread, all threads, processes")
     results["batch"] = batch_benchmark(plan.batch_flights, plan.batch_flight_s, plan.batch_processes)
+    results["crazyflow"], skipped = crazyflow_benchmark(quick, run.say)  # its own plan, quick or full
+    run.skipped += skipped
     results["minsnap"] = _minsnap(run, plan)
     run.say("imperfect world: perfect, imperfect and robust flights")
     results["imperfect"] = imperfect_benchmark(plan.flight_s, plan.closed_loop_repeats)
