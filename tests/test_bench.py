@@ -14,7 +14,7 @@ from quadcbf.bench.report import format_table
 from quadcbf.bench.suite import run_benchmarks
 from quadcbf.bench.timing import inverted, summarize
 
-PEERS = ("rotorpy", "cvxpy", "daqp", "quadprog")
+PEERS = ("rotorpy", "cvxpy", "daqp", "quadprog", "crazyflow")
 BLOCKED = (*PEERS, "ray")  # the quick run without extras also runs its campaign without Ray
 TARGET_KEYS = {"closed_loop_c3bf_rtf", "closed_loop_c3bf_vs_rotorpy", "filter_3_us", "filter_3_vs_cvxpy",
                "minsnap_10_ms", "minsnap_10_vs_rotorpy", "paper_s", "campaign_scaling", "campaign_overhead",
@@ -135,6 +135,9 @@ def test_quick_run_measures_installed_peers(quick: dict) -> None:
         assert quick["ratios"]["closed_loop"]["c3bf_vs_rotorpy"] > 0
         for case in quick["minsnap"]["cases"].values():
             assert_stats(case["rotorpy"], "ms")
+    if installed("crazyflow"):
+        assert quick["crazyflow"]["measured"] is True and quick["crazyflow"]["ours"]["batch"]["flights"] == 64
+        assert quick["crazyflow"]["peer"]["float32"]["worlds"]["64"]["vehicle_steps_per_s"]["median"] > 0
     if installed("ray"):
         assert quick["campaign"]["ray"]["flown"] == 8 and quick["campaign"]["ray_vs_local"] > 0
     for key, peer in (("daqp", "daqp"), ("quadprog", "quadprog"), ("cvxpy_osqp", "cvxpy")):
@@ -154,6 +157,7 @@ def test_quick_run_without_peers(quick_no_peers: dict) -> None:
         assert ("[cluster]" if name == "ray" else "[bench]") in reason
     assert r["campaign"]["ray"] is None and r["campaign"]["ray_vs_local"] is None
     assert r["closed_loop"]["rotorpy"] is None
+    assert r["crazyflow"]["measured"] is False and r["crazyflow"]["ours"] is None
     assert all(case["rotorpy"] is None for case in r["minsnap"]["cases"].values())
     for case in r["filter"]["cases"].values():
         assert all(case[key] is None for key in ("cvxpy_osqp", "cvxpy_default", "daqp", "quadprog"))
@@ -168,7 +172,7 @@ def test_quick_run_without_peers(quick_no_peers: dict) -> None:
 def test_table_formats(quick: dict) -> None:
     table = format_table(quick)
     for heading in ("## quadcbf benchmarks", "### Closed loop", "### Safety filter", "### Minimum-snap generation",
-                    "### Campaign", "### `quadcbf paper`", "### Targets"):
+                    "### Beside crazyflow", "### Campaign", "### `quadcbf paper`", "### Targets"):
         assert heading in table
     assert "quick (smoke test" in table and "not run in quick mode" in table
     assert quick["machine"]["cpu"] in table

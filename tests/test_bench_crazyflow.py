@@ -95,8 +95,9 @@ def test_quick_measurement_with_crazyflow(measured: dict) -> None:
         assert ours["single"][name]["median"] > 0 and ours["single"][name]["unit"] == "1/s"
     b = ours["batch"]
     assert b["flights"] == crazyflow_peer.OUR_BATCH_FLIGHTS and b["flight_s"] == plan["batch_flight_s"]
-    for key in ("one_thread", "all_threads"):
-        assert b[f"{key}_kernel"] >= b[f"{key}_wall"] > 0  # the compiled call is part of the whole call
+    for name in ("none", "c3bf"):
+        for key in ("one_thread", "all_threads"):
+            assert b[name][key]["kernel"] >= b[name][key]["wall"] > 0  # the compiled call is part of the whole call
     json.loads(json.dumps(out, allow_nan=False))
     table = "\n".join(report._crazyflow({"crazyflow": out}))
-    assert table.count("| crazyflow 0.") == 2 and table.count("| ours,") == 4
+    assert table.count("| crazyflow 0.") == 2 and table.count("| ours,") == 6

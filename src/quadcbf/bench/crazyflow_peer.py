@@ -12,8 +12,9 @@ What one step is, on each side (state these, not just the rates, when quoting a 
   No trajectory, obstacles, filter or per-step log. MuJoCo (MJX) holds the scene but is not stepped.
 - ours: one tick of the compiled closed loop, Iris, float64: minimum-snap reference, SE(3) controller and
   allocation, RK4 of the rigid body with motor lag and body drag, the per-tick log; with C3BF also the
-  barrier rows of 3 spheres and the ground and the QP. The batch is ``fly_many`` on 64 C3BF mission flights
-  (bench/batch.py), 1 thread and all threads (numba prange).
+  barrier rows of 3 spheres and the ground and the QP. The batch is ``fly_many`` on 64 mission flights, no
+  filter and C3BF (bench/batch.py's timing), 1 thread and all threads (numba prange); its flights keep no
+  per-tick log but make their metrics in the kernel.
 
 crazyflow is run in a child process (``python -I`` on this file): it must set ``SCIPY_ARRAY_API=1`` before
 scipy is imported (ours already was), and it keeps JAX out of this process. Its jit compile is timed apart
@@ -27,6 +28,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from typing import Any
@@ -35,6 +37,7 @@ PEER = "crazyflow"
 RATE_HZ = 500
 DRONE = "cf21B_500"
 OUR_BATCH_FLIGHTS = 64
+FILTERS = ("none", "c3bf")
 WARM_CALLS = 2  # step(n) calls that trace and compile (module docstring)
 FULL = {"worlds": (1, 64, 1024), "steps_per_call": 500, "repeats": 5, "dtypes": ("float32", "float64"),
         "flight_s": 5.0, "flight_repeats": 3, "batch_flight_s": 2.0, "timeout_s": 900.0}
@@ -87,8 +90,9 @@ def run_child(worlds: tuple[int, ...], steps_per_call: int, repeats: int, dtype:
     """The child's results, or RuntimeError with the end of its stderr."""
     config = {"worlds": list(worlds), "steps_per_call": steps_per_call, "repeats": repeats, "dtype": dtype}
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "SCIPY_ARRAY_API": "1"}
-    proc = subprocess.run([sys.executable, "-I", __file__, json.dumps(config)], capture_output=True, text=True,
-                          timeout=timeout_s, env=env, check=False)
+    with tempfile.TemporaryDirectory(prefix="quadcbf-crazyflow-") as cwd:  # MuJoCo writes MUJOCO_LOG.TXT there
+        proc = subprocess.run([sys.executable, "-I", __file__, json.dumps(config)], capture_output=True, text=True,
+                              timeout=timeout_s, env=env, cwd=cwd, check=False)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
     if proc.returncode != 0 or not lines:
         tail = " | ".join(proc.stderr.strip().splitlines()[-3:])
@@ -114,22 +118,35 @@ def _peer_rates(child: dict, steps_per_call: int) -> dict:
 
 
 def _ours(plan: dict, say: Callable[[str], None]) -> dict:
-    """Our comparable figures: the compiled loop of one vehicle, and fly_many on 64 flights (bench/batch.py)."""
+    """Our comparable figures: the compiled loop of one vehicle, and fly_many on 64 mission flights on 1 and on
+    all numba threads (bench/batch.py), each without a filter and with C3BF."""
+    from dataclasses import replace
+
     from quadcbf.bench import ours
-    from quadcbf.bench.batch import batch_benchmark
+    from quadcbf.bench.batch import _threads
+    from quadcbf.bench.cases import mission_scenario
+    from quadcbf.campaigns.chunk import warm_up
+    from quadcbf.safety.config import SafetyConfig
 
     out: dict[str, Any] = {"single": {}}
-    for name in ("none", "c3bf"):
+    for name in FILTERS:
         say(f"crazyflow peer: ours, one vehicle, filter {name}")
         ours.closed_loop(name, 0.1, 1)  # numba's compile or cache load, kept out of the figures
         loop = ours.closed_loop(name, plan["flight_s"], plan["flight_repeats"])["loop_real_time_factor"]
         out["single"][name] = {k: (v * RATE_HZ if k in ("median", "min", "max", "q1", "q3") else v)
                                for k, v in loop.items()} | {"unit": "1/s"}
-    say(f"crazyflow peer: ours, fly_many on {OUR_BATCH_FLIGHTS} C3BF flights")
-    b = batch_benchmark(OUR_BATCH_FLIGHTS, plan["batch_flight_s"], processes=False)
-    out["batch"] = {"flights": b["flights"], "flight_s": b["flight_s"], "cores": b["cores"],
-                    **{f"{key}_{kind}": b[key][f"{pre}vehicle_steps_per_s"]
-                       for key in ("one_thread", "all_threads") for kind, pre in (("wall", ""), ("kernel", "kernel_"))}}
+    warm_up()
+    cores = os.cpu_count() or 1
+    batch: dict[str, Any] = {"flights": OUR_BATCH_FLIGHTS, "flight_s": plan["batch_flight_s"], "cores": cores}
+    for name in FILTERS:
+        say(f"crazyflow peer: ours, fly_many on {OUR_BATCH_FLIGHTS} flights, filter {name}")
+        scenario = replace(mission_scenario(plan["batch_flight_s"]), safety=SafetyConfig(filter=name))
+        steps = OUR_BATCH_FLIGHTS * int(round(scenario.duration_s * scenario.physics_hz))
+        batch[name] = {}
+        for key, threads in (("one_thread", 1), ("all_threads", cores)):
+            timed = _threads([scenario] * OUR_BATCH_FLIGHTS, threads)
+            batch[name][key] = {"wall": steps / timed["wall_s"], "kernel": steps / timed["kernel_s"]}
+    out["batch"] = batch
     return out
 
 

@@ -179,9 +179,11 @@ def _crazyflow(results: dict) -> list[str]:
         rows.append([f"ours, compiled loop, Iris, {label} (min snap + SE(3) + RK4 + log)", "1", "float64",
                      _stat(o["single"][name]), "-"])
     b = o["batch"]
-    for key, how in (("one_thread", "1 thread"), ("all_threads", f"{b['cores']} threads")):
-        rows.append([f"ours, fly_many, C3BF {b['flight_s']:g} s mission flights, {how}, compiled call",
-                     str(b["flights"]), "float64", _num(b[f"{key}_kernel"]), f"end to end {_num(b[f'{key}_wall'])}"])
+    for name, label in (("none", "no filter"), ("c3bf", "C3BF")):
+        for key, how in (("one_thread", "1 thread"), ("all_threads", f"{b['cores']} threads")):
+            rows.append([f"ours, fly_many, {b['flight_s']:g} s mission flights, {label}, {how}, compiled call",
+                         str(b["flights"]), "float64", _num(b[name][key]["kernel"]),
+                         f"end to end {_num(b[name][key]['wall'])}"])
     lines += _table(["simulator, one step", "vehicles", "float", "vehicle-steps/s", "note"], rows)
     first = next(iter(c["peer"].values()))
     lines.append(f"crazyflow: JAX {first['jax']} on {first['device']}, step({c['steps_per_call']}) per call, "
