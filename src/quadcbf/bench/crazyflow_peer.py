@@ -16,10 +16,11 @@ What one step is, on each side (state these, not just the rates, when quoting a 
   filter and C3BF (bench/batch.py's timing), 1 thread and all threads (numba prange); its flights keep no
   per-tick log but make their metrics in the kernel.
 
-crazyflow is run in a child process (``python -I`` on this file): it must set ``SCIPY_ARRAY_API=1`` before
-scipy is imported (ours already was), and it keeps JAX out of this process. Its jit compile is timed apart
-and kept out of the rates: the first two ``step(n)`` calls of each batch size both trace and compile (the
-second sees a pytree that differs from the freshly built data's: observed, 0.4.0), so both are warm-up.
+crazyflow is run in a child process (``python -P`` on this file: no script directory on its path): it must
+set ``SCIPY_ARRAY_API=1`` before scipy is imported (ours already was), and it keeps JAX out of this process.
+Its jit compile is timed apart and kept out of the rates: the first two ``step(n)`` calls of each batch size
+both trace and compile (the second sees a pytree that differs from the freshly built data's: observed with
+0.4.0), so both are warm-up.
 """
 
 from __future__ import annotations
@@ -91,7 +92,7 @@ def run_child(worlds: tuple[int, ...], steps_per_call: int, repeats: int, dtype:
     config = {"worlds": list(worlds), "steps_per_call": steps_per_call, "repeats": repeats, "dtype": dtype}
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "SCIPY_ARRAY_API": "1"}
     with tempfile.TemporaryDirectory(prefix="quadcbf-crazyflow-") as cwd:  # MuJoCo writes MUJOCO_LOG.TXT there
-        proc = subprocess.run([sys.executable, "-I", __file__, json.dumps(config)], capture_output=True, text=True,
+        proc = subprocess.run([sys.executable, "-P", __file__, json.dumps(config)], capture_output=True, text=True,
                               timeout=timeout_s, env=env, cwd=cwd, check=False)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
     if proc.returncode != 0 or not lines:
