@@ -91,9 +91,10 @@ def run_child(worlds: tuple[int, ...], steps_per_call: int, repeats: int, dtype:
     """The child's results, or RuntimeError with the end of its stderr."""
     config = {"worlds": list(worlds), "steps_per_call": steps_per_call, "repeats": repeats, "dtype": dtype}
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "SCIPY_ARRAY_API": "1"}
+    command = [sys.executable, "-P", os.path.abspath(__file__), json.dumps(config)]
     with tempfile.TemporaryDirectory(prefix="quadcbf-crazyflow-") as cwd:  # MuJoCo writes MUJOCO_LOG.TXT there
-        proc = subprocess.run([sys.executable, "-P", __file__, json.dumps(config)], capture_output=True, text=True,
-                              timeout=timeout_s, env=env, cwd=cwd, check=False)
+        proc = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s, env=env, cwd=cwd,
+                              check=False)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
     if proc.returncode != 0 or not lines:
         tail = " | ".join(proc.stderr.strip().splitlines()[-3:])
