@@ -16,6 +16,7 @@ from quadcbf.plant import PlantConfig
 from quadcbf.safety.barriers import SMOOTHING_EPS_M_S, collision_cone, cone_condition
 from quadcbf.safety.config import KIND_C3BF, SafetyConfig
 from quadcbf.safety.kernel import velocity_filter
+from quadcbf.safety.observer import observer_state
 from quadcbf.safety.obstacles import pack, sphere
 from quadcbf.safety.rows import velocity_rows
 from quadcbf.scenarios.model import Scenario
@@ -36,7 +37,7 @@ def robust(D: float = 0.0, E_v: float = 0.0, inflation: float = 0.0, latency: fl
     return flat_filter(KIND_C3BF, 1.0, EXTRA)._replace(
         disturbance_accel_m_s2=D, disturbance_vertical_m_s2=D, velocity_error_m_s=E_v, inflation_m=inflation,
         latency_s=latency, accel_bound_m_s2=30.0, gain_error=gain, estimate_bounds=np.zeros(2),
-        normalized_cone=D > 0 or E_v > 0 or inflation > 0 or latency > 0 or gain > 0)
+        normalized_cone=D > 0 or E_v > 0 or inflation > 0 or latency > 0 or gain > 0, observer=observer_state())
 
 
 def fly_model(fp, disturbance, *, estimate_offset=None, delay_ticks: int = 0, beta: float = 1.0,

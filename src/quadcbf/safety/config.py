@@ -8,6 +8,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from quadcbf.safety.observer import OBSERVER_SIZE
+
 KIND_NONE, KIND_C3BF, KIND_C3BF_ROTOR, KIND_DISTANCE = 0, 1, 2, 3
 FILTER_KINDS = {"none": KIND_NONE, "c3bf": KIND_C3BF, "c3bf-rotor": KIND_C3BF_ROTOR, "distance": KIND_DISTANCE}
 """Filter names and the integer kinds the compiled kernels switch on."""
@@ -94,3 +96,4 @@ class FilterParams(NamedTuple):
     robust_kappa: float = 4.0  # class-K gain of the robust distance rows (safety/robust.py)
     normalized_cone: bool = False  # the speed-normalised collision cone (barriers.py), used by the robust filters
     estimate_bounds: np.ndarray = np.zeros(2)  # live [E_p, E_v] from the estimator's covariance (robust = "auto")
+    observer: np.ndarray = np.zeros(OBSERVER_SIZE)  # the cone rows' disturbance estimate and its state (observer.py)

@@ -22,6 +22,7 @@ from quadcbf.safety.kernel import (
     tie_break_nominal,
     velocity_problem,
 )
+from quadcbf.safety.observer import observe, remember_command
 from quadcbf.safety.qp_solvers import ProjectionSolver, make_solver
 from quadcbf.vehicle import VehicleArrays
 
@@ -99,6 +100,7 @@ class VelocityFilter:
 
     def __call__(self, t, x, nominal, a_d):
         fp, out = self.params, _outcome(len(self.obstacles))
+        observe(fp, float(t), x[3:6])  # the cone rows' disturbance estimate, as the compiled filter (observer.py)
         G, b, h, inside, lo, hi = velocity_problem(x, t, a_d, self.obstacles, self.known, fp, self.kv_over_m)
         out.barrier[:] = h[:len(self.obstacles)]  # the ground's row has no column in the log
         u, status, out.slack = self.solver.solve(nominal, G, b, lo, hi)
@@ -106,6 +108,7 @@ class VelocityFilter:
         if tie:
             u, status, out.slack = self.solver.solve(biased, G, b, lo, hi)
         mark_outcome(G, b, u, nominal, inside, status, tie, out.active, out.flags)
+        remember_command(fp, x[3:6], np.ascontiguousarray(u, dtype=float), a_d, self.kv_over_m)
         return u, out
 
 

@@ -28,6 +28,7 @@ from numba import njit
 from quadcbf.math3d import cross, norm3
 from quadcbf.safety.box import face_bias, hides_target
 from quadcbf.safety.config import KIND_DISTANCE, FilterParams  # noqa: F401  (FilterParams re-exported)
+from quadcbf.safety.observer import observe, remember_command
 from quadcbf.safety.obstacles import BOX, COL_AXIS, COL_CENTER, COL_SHAPE, COL_VELOCITY, CYLINDER
 from quadcbf.safety.qp import STATUS_SOLVED, solve_projection_qp
 from quadcbf.safety.relative import relative_state
@@ -255,6 +256,7 @@ def velocity_filter(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_out, ac
 
     ``known`` (m,) bool: the obstacles the filter knows of (see drop_unknown). Returns (u, slack).
     """
+    observe(fp, t, x[3:6])
     G, b, h, inside, lo, hi = velocity_problem(x, t, a_d, obstacles, known, fp, kv_over_m)
     h_out[:] = h[:h_out.shape[0]]
     u, status, slack = solve_projection_qp(v_nom, G, b, lo, hi, fp.slack_weight)
@@ -262,6 +264,7 @@ def velocity_filter(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_out, ac
     if tie:
         u, status, slack = solve_projection_qp(biased, G, b, lo, hi, fp.slack_weight)
     mark_outcome(G, b, u, v_nom, inside, status, tie, active_out, flags_out)
+    remember_command(fp, x[3:6], u, a_d, kv_over_m)
     return u, slack
 
 

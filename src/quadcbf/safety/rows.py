@@ -34,6 +34,7 @@ from quadcbf.safety.barriers import (
 )
 from quadcbf.safety.config import KIND_DISTANCE
 from quadcbf.safety.ground import ground_relative_state
+from quadcbf.safety.observer import disturbance_estimate
 from quadcbf.safety.obstacles import COL_VELOCITY
 from quadcbf.safety.relative import relative_state
 from quadcbf.safety.robust import extra_radius, gain_bounds, relative_speed, robust_active, robust_cost
@@ -150,6 +151,7 @@ def velocity_rows(x, t, a_d, obstacles, fp, kv_over_m):
     p, v = x[0:3], x[3:6]
     use_cone = fp.kind != KIND_DISTANCE
     robust_own = robust_active(fp) and not use_cone
+    d_hat = disturbance_estimate(fp) if use_cone else ZERO3  # the cone rows' estimate (observer.py)
     for block in range(blocks):
         own, beta = block_spec(block, fp)
         # a_rel = -v' = alpha - beta (k_v/m) u, v' = beta (a_d + (k_v/m)(u - v) + g e3) - g e3: the model's
@@ -162,10 +164,12 @@ def velocity_rows(x, t, a_d, obstacles, fp, kv_over_m):
                                               row_kappa(i, m, fp, own_kappa(fp)), robust_own)
                 if block == 0:
                     h[i], inside[i] = hi, ins
+                rhs = dot3(gP, alpha) - dot3(gP, d_hat) + c0  # the cone's v' with the estimated disturbance
             else:
                 gP, c0, _, _ = barrier_row(p, v, obstacles, i, t, fp, 0.0, False, fp.robust_kappa, True)
+                rhs = dot3(gP, alpha) + c0  # the robust distance row pays for every d in the set instead
             k = block * geometric + i
-            G[k], b[k] = normalised(beta * kv_over_m * gP, dot3(gP, alpha) + c0)
+            G[k], b[k] = normalised(beta * kv_over_m * gP, rhs)
     return G, b, h, inside
 
 

@@ -18,6 +18,7 @@ from quadcbf.safety.config import FILTER_KINDS, SafetyConfig
 from quadcbf.safety.filters import SafetyFilter, make_filter
 from quadcbf.safety.ground import WorldConfig
 from quadcbf.safety.kernel import N_FLAGS, FilterParams
+from quadcbf.safety.observer import observer_state
 from quadcbf.safety.obstacles import COL_CENTER, pack
 from quadcbf.safety.qp import DEFAULT_SLACK_WEIGHT
 from quadcbf.scenarios.limits import control_ticks
@@ -61,7 +62,8 @@ def scenario_filter_params(scenario: Scenario) -> tuple[FilterParams, RobustBoun
                          velocity_error_m_s=bounds.velocity_error_m_s,
                          inflation_m=bounds.position_error_m + bounds.obstacle_error_m,
                          latency_s=bounds.latency_s, accel_bound_m_s2=vehicle_accel_bound(scenario),
-                         estimate_bounds=np.zeros(2), normalized_cone=scenario.safety.robust != "off"), bounds
+                         estimate_bounds=np.zeros(2), normalized_cone=scenario.safety.robust != "off",
+                         observer=observer_state()), bounds
 
 
 def scenario_filter(scenario: Scenario, solver: str = "active-set") -> SafetyFilter:

@@ -235,11 +235,12 @@ def violation_settings(meta: dict, level: str | None):
     if level is None or not settings:
         return None
     from quadcbf.safety.config import FilterParams
+    from quadcbf.safety.observer import observer_state
     from quadcbf.vehicle import PRESETS, preset
 
     fields = {k: (bool(v) if k in ("ground", "normalized_cone") else (int(v) if k == "kind" else float(v)))
               for k, v in settings.items() if k in FilterParams._fields}
-    fp = FilterParams(**fields, estimate_bounds=np.zeros(2))
+    fp = FilterParams(**fields, estimate_bounds=np.zeros(2), observer=observer_state())
     name = meta.get("vehicle")
     if level == "rotor" and name not in PRESETS:
         return None

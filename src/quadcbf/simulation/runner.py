@@ -342,8 +342,9 @@ def flight_meta(scenario: Scenario, label: str, level: str | None, builtin_filte
 
     world, sensing, plant = scenario.world, scenario.sensing, scenario.plant
     fp, bounds = scenario_filter_params(scenario)
+    arrays = ("estimate_bounds", "observer")  # live state of the flight, not settings
     filter_settings = {k: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v))
-                       for k, v in fp._asdict().items() if k != "estimate_bounds"} if builtin_filter else None
+                       for k, v in fp._asdict().items() if k not in arrays} if builtin_filter else None
     return {
         "filter_params": filter_settings,
         "robust": {"mode": scenario.safety.robust, "sources": bounds.sources,
