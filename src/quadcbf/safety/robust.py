@@ -31,6 +31,10 @@ pay, so it leaves a hovering vehicle alone beyond |p| = D'/k^2 + sqrt(D'^2/k^4 +
 fades with distance by construction. With k = ``robust_kappa`` = 4 1/s and D' = 4 m/s^2 that is 0.33 m
 beyond a 0.8 m safe radius; the cone row keeps steering early, the distance row is the last line. The
 "distance" filter, whose own rows are this barrier, takes the tightening on them directly (with its kappa).
+The cone rows are not left at d = 0, though: in a steady wind that biased them into holding the vehicle
+downwind of every obstacle (it believed the wind's push was its own braking); they take an estimate d_hat
+within the declared set instead (safety/observer.py has the derivation and the measurements), which leaves
+the guarantee above, carried by the distance rows for every |d| <= D, as it is.
 
 - A thrust-gain error (a mass error eps, a thrust-coefficient error s): the thrust's effect on the vehicle is
   beta = s / (1 + eps) times what the model assumes, v' = beta (a_cmd + g e3) - g e3 with a_cmd the model's
