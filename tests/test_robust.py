@@ -18,8 +18,10 @@ from quadcbf.safety.config import KIND_C3BF, SafetyConfig
 from quadcbf.safety.kernel import velocity_filter
 from quadcbf.safety.observer import observer_state
 from quadcbf.safety.obstacles import pack, sphere
-from quadcbf.safety.rows import velocity_rows
+from quadcbf.safety.robust import gain_bounds
+from quadcbf.safety.rows import row_count, velocity_rows
 from quadcbf.scenarios.model import Scenario
+from quadcbf.simulation.inputs import scenario_filter_params
 from quadcbf.simulation.metrics import flight_metrics
 from quadcbf.simulation.runner import simulate
 from quadcbf.trajectories.hover import Hover
@@ -33,10 +35,11 @@ R_SAFE = RADIUS + EXTRA
 OBSTACLES = pack([sphere(CENTER, RADIUS)])
 
 
-def robust(D: float = 0.0, E_v: float = 0.0, inflation: float = 0.0, latency: float = 0.0, gain: float = 0.0):
+def robust(D: float = 0.0, E_v: float = 0.0, inflation: float = 0.0, latency: float = 0.0, gain: float = 0.0,
+           center: float = 1.0):
     return flat_filter(KIND_C3BF, 1.0, EXTRA)._replace(
         disturbance_accel_m_s2=D, disturbance_vertical_m_s2=D, velocity_error_m_s=E_v, inflation_m=inflation,
-        latency_s=latency, accel_bound_m_s2=30.0, gain_error=gain, estimate_bounds=np.zeros(2),
+        latency_s=latency, accel_bound_m_s2=30.0, gain_error=gain, gain_center=center, estimate_bounds=np.zeros(2),
         normalized_cone=D > 0 or E_v > 0 or inflation > 0 or latency > 0 or gain > 0, observer=observer_state())
 
 
@@ -131,6 +134,26 @@ def test_the_gain_interval_holds_for_every_thrust_gain_in_it(beta):
     condition is affine in beta), including a vehicle 25 % heavier than modelled (beta = 0.8)."""
     calm = lambda p, v: np.zeros(3)  # noqa: E731
     assert fly_model(robust(gain=0.2), calm, beta=beta) > -1e-3
+
+
+@pytest.mark.parametrize("beta", [0.8, 0.9, 1.0])
+def test_the_interval_between_model_and_plant_holds_for_every_gain_in_it(beta):
+    """The rows at 0.8 and 1.0 (what "auto" builds for a vehicle 25 % heavier) hold for every gain between."""
+    calm = lambda p, v: np.zeros(3)  # noqa: E731
+    assert fly_model(robust(gain=0.1, center=0.9), calm, beta=beta) > -1e-3
+
+
+@pytest.mark.parametrize("mass, thrust, ends", [(1.25, 1.0, (0.8, 1.0)), (1.0, 1.1, (1.0, 1.1)),
+                                                 (0.8, 1.0, (1.0, 1.25)), (1.0, 1.0, (1.0, 1.0))])
+def test_auto_takes_the_gain_interval_between_the_model_and_the_declared_plant(mass, thrust, ends):
+    """beta = thrust_scale / mass_scale; the rows' ends are min(1, beta) and max(1, beta) (robust_bounds.py)."""
+    at = np.array([0.0, 0.0, 1.0])
+    sc = Scenario(name="gain", duration_s=1.0, vehicle=iris(), vehicle_radius_m=0.2, trajectory=Hover(at, 1.0),
+                  initial_position_m=at, plant=PlantConfig(mass_scale=mass, thrust_scale=thrust),
+                  safety=SafetyConfig(filter="c3bf", robust="auto"))
+    fp, _ = scenario_filter_params(sc)
+    np.testing.assert_allclose(gain_bounds(fp), ends, rtol=0, atol=1e-15)
+    assert row_count(0, fp)[1] == (1 if ends[0] == ends[1] else 2)  # a second block only for a true interval
 
 
 def test_a_hovering_vehicle_far_from_obstacles_is_left_alone():

@@ -88,7 +88,8 @@ class FilterParams(NamedTuple):
     ground_z_m: float = 0.0
     disturbance_accel_m_s2: float = 0.0  # D: bound on the unmodelled relative acceleration (horizontal part)
     disturbance_vertical_m_s2: float = 0.0  # its vertical part (equal to D for a declared, isotropic bound)
-    gain_error: float = 0.0  # delta: the thrust's effect is (1 +- delta) times the model's (mass, k_f errors)
+    gain_error: float = 0.0  # delta: the thrust's effect is (c +- delta) times the model's (mass, k_f errors)
+    gain_center: float = 1.0  # c, the middle of that interval
     velocity_error_m_s: float = 0.0  # E_v: bound on the velocity estimate's error
     inflation_m: float = 0.0  # E_p + E_o: position and obstacle errors, added to every safe radius
     latency_s: float = 0.0  # tau: the command's delay, covered by |v_rel| tau + a_max tau^2 / 2

@@ -38,8 +38,9 @@ the guarantee above, carried by the distance rows for every |d| <= D, as it is.
 
 - A thrust-gain error (a mass error eps, a thrust-coefficient error s): the thrust's effect on the vehicle is
   beta = s / (1 + eps) times what the model assumes, v' = beta (a_cmd + g e3) - g e3 with a_cmd the model's
-  acceleration. The condition is affine in beta, so it holds on an interval [1 - delta, 1 + delta] iff it
+  acceleration. The condition is affine in beta, so it holds on an interval [c - delta, c + delta] iff it
   holds at both ends: every row is built twice, once per end (exact, no worst-case bound on the thrust).
+  "auto" takes the interval between the model's gain 1 and the declared plant's (simulation/robust_bounds.py).
   Far from the ground this costs nothing (beside an obstacle at the vehicle's height the gravity term is
   orthogonal to g); towards the ground it asks for the thrust the heavier vehicle needs, so a sinking vehicle
   brakes. (An additive bound would have to cover |eps| / (1 + eps) of the largest thrust, 5.5 m/s^2 for a 25 %
@@ -64,8 +65,10 @@ def robust_active(fp):
 
 @njit(cache=True)
 def gain_bounds(fp):
-    """The thrust-gain interval's ends (1 - delta, 1 + delta), or (1, 1) without a gain error."""
-    return 1.0 - fp.gain_error, 1.0 + fp.gain_error
+    """The thrust-gain interval's ends (c - delta, c + delta), or (1, 1) without a gain error."""
+    if fp.gain_error <= 0.0:
+        return 1.0, 1.0
+    return fp.gain_center - fp.gain_error, fp.gain_center + fp.gain_error
 
 
 @njit(cache=True)

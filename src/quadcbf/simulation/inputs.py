@@ -59,6 +59,7 @@ def scenario_filter_params(scenario: Scenario) -> tuple[FilterParams, RobustBoun
     base = filter_params(scenario.safety, scenario.vehicle_radius_m, scenario.gains, scenario.world)
     return base._replace(disturbance_accel_m_s2=bounds.disturbance_accel_m_s2,
                          disturbance_vertical_m_s2=bounds.disturbance_vertical_m_s2, gain_error=bounds.gain_error,
+                         gain_center=bounds.gain_center,
                          velocity_error_m_s=bounds.velocity_error_m_s,
                          inflation_m=bounds.position_error_m + bounds.obstacle_error_m,
                          latency_s=bounds.latency_s, accel_bound_m_s2=vehicle_accel_bound(scenario),

@@ -11,9 +11,13 @@ filter's speed bound):
   half of that vertically (the Iris has no body-z drag: a body tilted by up to 30 deg turns at most half of
   its x/y drag vertical); a drag error, |drag_scale - 1| D_b v_max / m, split the same way; and the velocity
   loop's own model error from the attitude lag, MODEL_ACCEL_M_S2 (measured, see below), on both.
-- the thrust-gain error delta (no key of its own: "auto" only): beta = thrust_scale / mass_scale is the
-  thrust's effect relative to the model's, delta = |beta - 1|; the rows hold at both ends of [1 - delta,
-  1 + delta] (safety/robust.py).
+- the thrust-gain interval (no key of its own: "auto" only): beta = thrust_scale / mass_scale is the
+  thrust's effect relative to the model's, and the rows hold at both ends of [min(1, beta), max(1, beta)]
+  (safety/robust.py), between the model and the declared plant: a vehicle declared 25 % heavier is covered
+  from the model's mass to 1.25 times it, not also 20 % lighter, which nothing declared. (The interval
+  centred on 1, [1 - |beta - 1|, 1 + |beta - 1|], held as well but its lighter end, a thrust 1.2 times the
+  model's, made the rows of obstacles above a sagging vehicle push it further down; measured on the robust
+  study's fields with c3bf: goal 70 -> 88 % at +25 % mass, 86 -> 82 % at +10 %, no collision either way.)
 - position_error and velocity_error: live from the estimator, 3 sqrt(lambda_max) of its position and
   velocity covariance at every tick (sensing/estimator.py; for "noisy", the declared noise), 0 for "perfect".
 - latency: sensing.latency plus the motor time constant (a first-order lag delays the thrust by about tau).
@@ -46,7 +50,8 @@ class RobustBounds:
 
     disturbance_accel_m_s2: float = 0.0  # horizontal (isotropic when given)
     disturbance_vertical_m_s2: float = 0.0
-    gain_error: float = 0.0
+    gain_error: float = 0.0  # half the thrust-gain interval's width
+    gain_center: float = 1.0  # and its middle
     position_error_m: float = 0.0
     velocity_error_m_s: float = 0.0
     latency_s: float = 0.0
@@ -89,16 +94,17 @@ def resolve_bounds(scenario: Scenario) -> RobustBounds:
             values[name], sources[name] = float(value), "given"
     live = {"position_error_m": False, "velocity_error_m_s": False}
     vertical = values.get("disturbance_accel_m_s2", 0.0)  # a given bound is isotropic
-    gain_error = 0.0
+    gain_error, gain_center = 0.0, 1.0
     if auto:
         if "disturbance_accel_m_s2" not in values:
             values["disturbance_accel_m_s2"], sources["disturbance_accel_m_s2"] = _additive_accel(scenario)
             vertical = VERTICAL_SHARE * values["disturbance_accel_m_s2"]
         beta = scenario.plant.thrust_scale / scenario.plant.mass_scale
-        gain_error = abs(beta - 1.0)
+        lo, hi = min(1.0, beta), max(1.0, beta)  # between the model's gain and the declared plant's
+        gain_error, gain_center = 0.5 * (hi - lo), 0.5 * (hi + lo)
         if gain_error > 0.0:
             sources["gain_error"] = (f"auto: thrust effect {beta:.3f} of the model's (thrust_scale / mass_scale), "
-                                     f"rows at 1 -+ {gain_error:.3f}")
+                                     f"rows at {lo:.3f} and {hi:.3f}")
         if sensing.estimator != "perfect":
             for name in live:
                 if name not in values:
@@ -111,7 +117,7 @@ def resolve_bounds(scenario: Scenario) -> RobustBounds:
             values["obstacle_error_m"] = sensing.obstacle_error_m
             sources["obstacle_error_m"] = "auto: sensing.obstacle_error"
     return RobustBounds(**{k: values.get(k, 0.0) for k in given}, disturbance_vertical_m_s2=vertical,
-                        gain_error=gain_error, live_position_error=live["position_error_m"],
+                        gain_error=gain_error, gain_center=gain_center, live_position_error=live["position_error_m"],
                         live_velocity_error=live["velocity_error_m_s"], sources=sources)
 
 
