@@ -12,7 +12,9 @@ Hard cases (each reported per step through the returned flags):
   vehicle's right of the blocking obstacle (direction p_rel x e3, or p_rel x e1 for an obstacle
   straight above or below); beside a cylinder, perpendicular to its axis as well (a horizontal
   cylinder is passed over). Below a lying cylinder across the way, or pinned on the ground beside it,
-  the way round is along its axis to the nearer end (along_to_an_end). The cone then opens on that
+  the way round is along its axis to the nearer end (along_to_an_end); with the robust settings, pinned on the
+  ground under such a cylinder, that cylinder decides even when another obstacle is nearer (pinned_under). The
+  cone then opens on that
   side and the vehicle passes by. Beside a box the bias lies within the blocking face, towards its
   nearest passable border, and raises the nominal's component along it to at least that amount; it
   also applies, without a stall, while the face hides the nominal's target (box.py, rule 6: a wall
@@ -146,6 +148,10 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, fp):
     best = blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, is_stalled(u, w_nom) or on_ground)
     if best < 0:
         return w_nom.copy(), False
+    if on_ground and fp.normalized_cone:  # robust settings: pinned under a lying cylinder, that one decides
+        under = pinned_under(x, t, w_nom, G, u, b, obstacles, fp)
+        if under >= 0:
+            best = under
     q = x[0:3]
     p_rel, _, P, _, _ = relative_state(q, x[3:6], obstacles[best], t, fp.safe_extra_m, fp.kind != KIND_DISTANCE)
     speed = min(TIE_BREAK_GAIN * norm3(w_nom), TIE_BREAK_MAX_M_S)
@@ -164,6 +170,27 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, fp):
     if on_ground and direction[2] < 0.0:
         direction = off_the_ground(direction, p_rel)
     return w_nom + speed * direction, True
+
+
+@njit(cache=True)
+def pinned_under(x, t, w_nom, G, u, b, obstacles, fp):
+    """The nearest lying cylinder across the way (lies_across) whose row is active and whose axis is above the
+    vehicle, or -1. Pinned on the ground under it, the way out is along it to an end (along_to_an_end), even when
+    another obstacle beside the vehicle is nearer: that one's bias, to its right, can point straight into the
+    lying cylinder's row (measured in the robust study: a heavier vehicle sagged under a lying cylinder beside a
+    standing one and crept at 0.1-0.3 m/s for the rest of the flight). Used with the robust settings only, so
+    the nominal filter's flights stay the paper's."""
+    q = x[0:3]
+    m = obstacles.shape[0]
+    best, best_gap = -1, np.inf
+    for i in range(m):
+        if not lies_across(obstacles[i], w_nom) or not row_active(G, b, u, i, m + 1):
+            continue
+        p_rel, _, _, r_ob, _ = relative_state(q, x[3:6], obstacles[i], t, fp.safe_extra_m, True)
+        gap = norm3(p_rel) - r_ob - fp.safe_extra_m
+        if p_rel[2] > 0.0 and gap < best_gap:
+            best, best_gap = i, gap
+    return best
 
 
 @njit(cache=True)

@@ -350,6 +350,7 @@ def flight_meta(scenario: Scenario, label: str, level: str | None, builtin_filte
         "robust": {"mode": scenario.safety.robust, "sources": bounds.sources,
                    "disturbance_accel_m_s2": bounds.disturbance_accel_m_s2,
                    "disturbance_vertical_m_s2": bounds.disturbance_vertical_m_s2, "gain_error": bounds.gain_error,
+                   "gain_center": bounds.gain_center,
                    "position_error_m": bounds.position_error_m, "velocity_error_m_s": bounds.velocity_error_m_s,
                    "latency_s": bounds.latency_s, "obstacle_error_m": bounds.obstacle_error_m,
                    "live_position_error": bounds.live_position_error,
