@@ -97,4 +97,5 @@ class FilterParams(NamedTuple):
     robust_kappa: float = 4.0  # class-K gain of the robust distance rows (safety/robust.py)
     normalized_cone: bool = False  # the speed-normalised collision cone (barriers.py), used by the robust filters
     estimate_bounds: np.ndarray = np.zeros(2)  # live [E_p, E_v] from the estimator's covariance (robust = "auto")
-    observer: np.ndarray = np.zeros(OBSERVER_SIZE)  # the cone rows' disturbance estimate and its state (observer.py)
+    observer: np.ndarray = np.zeros(OBSERVER_SIZE)  # the cone rows' disturbance estimate and its state
+    # (observer.py): give each flight its own, observer.observer_state(); the default is shared
