@@ -35,6 +35,7 @@ from quadcbf.safety.obstacles import BOX, COL_AXIS, COL_CENTER, COL_SHAPE, COL_V
 from quadcbf.safety.qp import STATUS_SOLVED, solve_projection_qp
 from quadcbf.safety.relative import relative_state
 from quadcbf.safety.rows import rotor_rows, velocity_rows
+from quadcbf.vehicle import GRAVITY_M_S2
 
 STALL_MIN_SPEED_M_S = 0.2
 STALL_RATIO = 0.25
@@ -44,6 +45,7 @@ TIE_BREAK_RIGHT_MIN = 0.1  # |bias . right| below this: bias upwards instead (ti
 TIE_BREAK_SIDE_MIN_M_S = 0.02  # a blocked command sliding this fast against the bias sets the side instead
 TIE_BREAK_END_MIDDLE_M = 0.1  # within this of a lying cylinder's middle, go round its end to the right
 ACTIVE_TOL = 1e-7
+TILT_LIMIT_DEG = 50.0  # the robust filters' bound on the tilt their command asks for (tilt_box)
 CHANGED_TOL = 1e-12  # a command differing from the nominal by more than this (any entry) counts as changed
 
 FLAG_CHANGED, FLAG_INFEASIBLE, FLAG_TIE_BREAK, FLAG_INSIDE = 0, 1, 2, 3
@@ -264,7 +266,23 @@ def velocity_problem(x, t, a_d, obstacles, known, fp, kv_over_m):
     """The velocity-level QP: rows (G u <= b), barrier values, inside flags, and the speed box."""
     G, b, h, inside = velocity_rows(x, t, a_d, obstacles, fp, kv_over_m)
     drop_unknown(known, G, b, h, inside)
-    return G, b, h, inside, np.full(3, -fp.v_max_m_s), np.full(3, fp.v_max_m_s)
+    lo, hi = np.full(3, -fp.v_max_m_s), np.full(3, fp.v_max_m_s)
+    if fp.normalized_cone:  # robust settings: keep the commanded tilt within TILT_LIMIT_DEG (tilt_box)
+        tilt_box(x[3:6], a_d, kv_over_m, lo, hi)
+    return G, b, h, inside, lo, hi
+
+
+@njit(cache=True)
+def tilt_box(v, a_d, kv_over_m, lo, hi):
+    """Narrow the horizontal speed box to |u_i - v_i| <= delta (i = x, y), so that the model's horizontal
+    acceleration |a_d,h + (k_v/m)(u_h - v_h)| <= |a_d,h| + (k_v/m) sqrt(2) delta stays within g tan(TILT_LIMIT_DEG)
+    (at least a quarter of it for the command: a fast reference does not take all)."""
+    a_max = GRAVITY_M_S2 * np.tan(np.radians(TILT_LIMIT_DEG))
+    a_ref = np.sqrt(a_d[0] * a_d[0] + a_d[1] * a_d[1])
+    delta = max(a_max - a_ref, 0.25 * a_max) / (kv_over_m * np.sqrt(2.0))
+    for i in range(2):
+        lo[i] = min(max(lo[i], v[i] - delta), hi[i])
+        hi[i] = max(min(hi[i], v[i] + delta), lo[i])
 
 
 @njit(cache=True)
