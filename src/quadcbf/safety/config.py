@@ -8,6 +8,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from quadcbf.safety.observer import OBSERVER_SIZE
+
 KIND_NONE, KIND_C3BF, KIND_C3BF_ROTOR, KIND_DISTANCE = 0, 1, 2, 3
 FILTER_KINDS = {"none": KIND_NONE, "c3bf": KIND_C3BF, "c3bf-rotor": KIND_C3BF_ROTOR, "distance": KIND_DISTANCE}
 """Filter names and the integer kinds the compiled kernels switch on."""
@@ -86,7 +88,8 @@ class FilterParams(NamedTuple):
     ground_z_m: float = 0.0
     disturbance_accel_m_s2: float = 0.0  # D: bound on the unmodelled relative acceleration (horizontal part)
     disturbance_vertical_m_s2: float = 0.0  # its vertical part (equal to D for a declared, isotropic bound)
-    gain_error: float = 0.0  # delta: the thrust's effect is (1 +- delta) times the model's (mass, k_f errors)
+    gain_error: float = 0.0  # delta: the thrust's effect is (c +- delta) times the model's (mass, k_f errors)
+    gain_center: float = 1.0  # c, the middle of that interval
     velocity_error_m_s: float = 0.0  # E_v: bound on the velocity estimate's error
     inflation_m: float = 0.0  # E_p + E_o: position and obstacle errors, added to every safe radius
     latency_s: float = 0.0  # tau: the command's delay, covered by |v_rel| tau + a_max tau^2 / 2
@@ -94,3 +97,5 @@ class FilterParams(NamedTuple):
     robust_kappa: float = 4.0  # class-K gain of the robust distance rows (safety/robust.py)
     normalized_cone: bool = False  # the speed-normalised collision cone (barriers.py), used by the robust filters
     estimate_bounds: np.ndarray = np.zeros(2)  # live [E_p, E_v] from the estimator's covariance (robust = "auto")
+    observer: np.ndarray = np.zeros(OBSERVER_SIZE)  # the cone rows' disturbance estimate and its state
+    # (observer.py): give each flight its own, observer.observer_state(); the default is shared

@@ -12,7 +12,9 @@ Hard cases (each reported per step through the returned flags):
   vehicle's right of the blocking obstacle (direction p_rel x e3, or p_rel x e1 for an obstacle
   straight above or below); beside a cylinder, perpendicular to its axis as well (a horizontal
   cylinder is passed over). Below a lying cylinder across the way, or pinned on the ground beside it,
-  the way round is along its axis to the nearer end (along_to_an_end). The cone then opens on that
+  the way round is along its axis to the nearer end (along_to_an_end); with the robust settings, pinned on the
+  ground under such a cylinder, that cylinder decides even when another obstacle is nearer (pinned_under). The
+  cone then opens on that
   side and the vehicle passes by. Beside a box the bias lies within the blocking face, towards its
   nearest passable border, and raises the nominal's component along it to at least that amount; it
   also applies, without a stall, while the face hides the nominal's target (box.py, rule 6: a wall
@@ -28,11 +30,13 @@ from numba import njit
 from quadcbf.math3d import cross3, norm3
 from quadcbf.safety.box import face_bias, hides_target
 from quadcbf.safety.config import KIND_DISTANCE, FilterParams  # noqa: F401  (FilterParams re-exported)
+from quadcbf.safety.observer import observe, remember_command
 from quadcbf.safety.obstacles import BOX, COL_AXIS, COL_CENTER, COL_SHAPE, COL_VELOCITY, CYLINDER
 from quadcbf.safety.qp import STATUS_SOLVED, solve_projection_qp_into
 from quadcbf.safety.relative import relative_state
 from quadcbf.safety.rows import rotor_rows, rotor_rows_into, row_count, velocity_rows, velocity_rows_into
 from quadcbf.safety.workspace import RotorWork, VelocityWork, rotor_work, velocity_work  # noqa: F401  (re-exported)
+from quadcbf.vehicle import GRAVITY_M_S2
 
 STALL_MIN_SPEED_M_S = 0.2
 STALL_RATIO = 0.25
@@ -42,6 +46,7 @@ TIE_BREAK_RIGHT_MIN = 0.1  # |bias . right| below this: bias upwards instead (ti
 TIE_BREAK_SIDE_MIN_M_S = 0.02  # a blocked command sliding this fast against the bias sets the side instead
 TIE_BREAK_END_MIDDLE_M = 0.1  # within this of a lying cylinder's middle, go round its end to the right
 ACTIVE_TOL = 1e-7
+TILT_LIMIT_DEG = 50.0  # the robust filters' bound on the tilt their command asks for (tilt_box)
 CHANGED_TOL = 1e-12  # a command differing from the nominal by more than this (any entry) counts as changed
 
 FLAG_CHANGED, FLAG_INFEASIBLE, FLAG_TIE_BREAK, FLAG_INSIDE = 0, 1, 2, 3
@@ -146,6 +151,10 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, fp):
     best = blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, is_stalled(u, w_nom) or on_ground)
     if best < 0:
         return w_nom, False  # not a copy: the caller re-solves only on a tie-break
+    if on_ground and fp.normalized_cone:  # robust settings: pinned under a lying cylinder, that one decides
+        under = pinned_under(x, t, w_nom, G, u, b, obstacles, fp)
+        if under >= 0:
+            best = under
     q = x[0:3]
     p_rel, _, P, _, _ = relative_state(q, x[3:6], obstacles[best], t, fp.safe_extra_m, fp.kind != KIND_DISTANCE)
     speed = min(TIE_BREAK_GAIN * norm3(w_nom), TIE_BREAK_MAX_M_S)
@@ -164,6 +173,27 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, fp):
     if on_ground and direction[2] < 0.0:
         direction = off_the_ground(direction, p_rel)
     return w_nom + speed * direction, True
+
+
+@njit(cache=True)
+def pinned_under(x, t, w_nom, G, u, b, obstacles, fp):
+    """The nearest lying cylinder across the way (lies_across) whose row is active and whose axis is above the
+    vehicle, or -1. Pinned on the ground under it, the way out is along it to an end (along_to_an_end), even when
+    another obstacle beside the vehicle is nearer: that one's bias, to its right, can point straight into the
+    lying cylinder's row (measured in the robust study: a heavier vehicle sagged under a lying cylinder beside a
+    standing one and crept at 0.1-0.3 m/s for the rest of the flight). Used with the robust settings only, so
+    the nominal filter's flights stay the paper's."""
+    q = x[0:3]
+    m = obstacles.shape[0]
+    best, best_gap = -1, np.inf
+    for i in range(m):
+        if not lies_across(obstacles[i], w_nom) or not row_active(G, b, u, i, m + 1):
+            continue
+        p_rel, _, _, r_ob, _ = relative_state(q, x[3:6], obstacles[i], t, fp.safe_extra_m, True)
+        gap = norm3(p_rel) - r_ob - fp.safe_extra_m
+        if p_rel[2] > 0.0 and gap < best_gap:
+            best, best_gap = i, gap
+    return best
 
 
 @njit(cache=True)
@@ -240,7 +270,23 @@ def velocity_problem(x, t, a_d, obstacles, known, fp, kv_over_m):
     """The velocity-level QP: rows (G u <= b), barrier values, inside flags, and the speed box."""
     G, b, h, inside = velocity_rows(x, t, a_d, obstacles, fp, kv_over_m)
     drop_unknown(known, G, b, h, inside)
-    return G, b, h, inside, np.full(3, -fp.v_max_m_s), np.full(3, fp.v_max_m_s)
+    lo, hi = np.full(3, -fp.v_max_m_s), np.full(3, fp.v_max_m_s)
+    if fp.normalized_cone:  # robust settings: keep the commanded tilt within TILT_LIMIT_DEG (tilt_box)
+        tilt_box(x[3:6], a_d, kv_over_m, lo, hi)
+    return G, b, h, inside, lo, hi
+
+
+@njit(cache=True)
+def tilt_box(v, a_d, kv_over_m, lo, hi):
+    """Narrow the horizontal speed box to |u_i - v_i| <= delta (i = x, y), so that the model's horizontal
+    acceleration |a_d,h + (k_v/m)(u_h - v_h)| <= |a_d,h| + (k_v/m) sqrt(2) delta stays within g tan(TILT_LIMIT_DEG)
+    (at least a quarter of it for the command: a fast reference does not take all)."""
+    a_max = GRAVITY_M_S2 * np.tan(np.radians(TILT_LIMIT_DEG))
+    a_ref = np.sqrt(a_d[0] * a_d[0] + a_d[1] * a_d[1])
+    delta = max(a_max - a_ref, 0.25 * a_max) / (kv_over_m * np.sqrt(2.0))
+    for i in range(2):
+        lo[i] = min(max(lo[i], v[i] - delta), hi[i])
+        hi[i] = max(min(hi[i], v[i] + delta), lo[i])
 
 
 @njit(cache=True)
@@ -267,11 +313,16 @@ def velocity_filter(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_out, ac
 def velocity_filter_into(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_out, active_out, flags_out, work):
     """velocity_filter on the flight's VelocityWork ``work``; returns (u, slack) with u = work.u (the next call
     overwrites it). Allocates nothing unless the tie-break biases the nominal."""
+    observe(fp, t, x[3:6])
     geometric, blocks = row_count(obstacles.shape[0], fp)  # this tick's (a live bound may add blocks)
     G, b = work.G[:geometric * blocks], work.b[:geometric * blocks]
     h, inside, lo, hi, u = work.h, work.inside, work.lo, work.hi, work.u
     velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside)
     drop_unknown(known, G, b, h, inside)
+    if fp.normalized_cone:  # robust settings: this tick's tilt box (velocity_problem's), from the full box
+        for i in range(3):
+            lo[i], hi[i] = -fp.v_max_m_s, fp.v_max_m_s
+        tilt_box(x[3:6], a_d, kv_over_m, lo, hi)
     for i in range(h_out.shape[0]):  # not h_out[:] = ...: numba's slice assignment allocates a copy
         h_out[i] = h[i]
     floats, flags, indices = work.qp_floats, work.qp_flags, work.qp_indices
@@ -280,6 +331,7 @@ def velocity_filter_into(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_ou
     if tie:
         status, slack = solve_projection_qp_into(biased, G, b, lo, hi, fp.slack_weight, u, floats, flags, indices)
     mark_outcome(G, b, u, v_nom, inside, status, tie, active_out, flags_out)
+    remember_command(fp, x[3:6], u, a_d, kv_over_m)
     return u, slack
 
 

@@ -31,11 +31,16 @@ pay, so it leaves a hovering vehicle alone beyond |p| = D'/k^2 + sqrt(D'^2/k^4 +
 fades with distance by construction. With k = ``robust_kappa`` = 4 1/s and D' = 4 m/s^2 that is 0.33 m
 beyond a 0.8 m safe radius; the cone row keeps steering early, the distance row is the last line. The
 "distance" filter, whose own rows are this barrier, takes the tightening on them directly (with its kappa).
+The cone rows are not left at d = 0, though: in a steady wind that biased them into holding the vehicle
+downwind of every obstacle (it believed the wind's push was its own braking); they take an estimate d_hat
+within the declared set instead (safety/observer.py has the derivation and the measurements), which leaves
+the guarantee above, carried by the distance rows for every |d| <= D, as it is.
 
 - A thrust-gain error (a mass error eps, a thrust-coefficient error s): the thrust's effect on the vehicle is
   beta = s / (1 + eps) times what the model assumes, v' = beta (a_cmd + g e3) - g e3 with a_cmd the model's
-  acceleration. The condition is affine in beta, so it holds on an interval [1 - delta, 1 + delta] iff it
+  acceleration. The condition is affine in beta, so it holds on an interval [c - delta, c + delta] iff it
   holds at both ends: every row is built twice, once per end (exact, no worst-case bound on the thrust).
+  "auto" takes the interval between the model's gain 1 and the declared plant's (simulation/robust_bounds.py).
   Far from the ground this costs nothing (beside an obstacle at the vehicle's height the gravity term is
   orthogonal to g); towards the ground it asks for the thrust the heavier vehicle needs, so a sinking vehicle
   brakes. (An additive bound would have to cover |eps| / (1 + eps) of the largest thrust, 5.5 m/s^2 for a 25 %
@@ -60,8 +65,10 @@ def robust_active(fp):
 
 @njit(cache=True)
 def gain_bounds(fp):
-    """The thrust-gain interval's ends (1 - delta, 1 + delta), or (1, 1) without a gain error."""
-    return 1.0 - fp.gain_error, 1.0 + fp.gain_error
+    """The thrust-gain interval's ends (c - delta, c + delta), or (1, 1) without a gain error."""
+    if fp.gain_error <= 0.0:
+        return 1.0, 1.0
+    return fp.gain_center - fp.gain_error, fp.gain_center + fp.gain_error
 
 
 @njit(cache=True)

@@ -35,6 +35,7 @@ from quadcbf.safety.barriers import (
 )
 from quadcbf.safety.config import KIND_DISTANCE
 from quadcbf.safety.ground import ground_relative_tuples
+from quadcbf.safety.observer import disturbance_estimate
 from quadcbf.safety.obstacles import COL_VELOCITY
 from quadcbf.safety.relative import matrix_vector, relative_tuples
 from quadcbf.safety.robust import extra_radius, gain_bounds, relative_speed, robust_active, robust_cost
@@ -175,6 +176,7 @@ def velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside):
     p, v = x[0:3], x[3:6]
     use_cone = fp.kind != KIND_DISTANCE
     robust_own = robust_active(fp) and not use_cone
+    d_hat = disturbance_estimate(fp) if use_cone else (0.0, 0.0, 0.0)  # the cone rows' estimate (observer.py)
     for block in range(blocks):
         own, beta = block_spec(block, fp)
         # a_rel = -v' = alpha - beta (k_v/m) u, v' = beta (a_d + (k_v/m)(u - v) + g e3) - g e3: the model's
@@ -187,9 +189,11 @@ def velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside):
                                               row_kappa(i, m, fp, own_kappa(fp)), robust_own)
                 if block == 0:
                     h[i], inside[i] = hi, ins
+                rhs = dot3(gP, alpha) - dot3(gP, d_hat) + c0  # the cone's v' with the estimated disturbance
             else:
                 gP, c0, _, _ = barrier_row(p, v, obstacles, i, t, fp, 0.0, False, fp.robust_kappa, True)
-            write_normalised(G, b, block * geometric + i, V.scale(beta * kv_over_m, gP), V.dot3(gP, alpha) + c0)
+                rhs = dot3(gP, alpha) + c0  # the robust distance row pays for every d in the set instead
+            write_normalised(G, b, block * geometric + i, V.scale(beta * kv_over_m, gP), rhs)
 
 
 @njit(cache=True)

@@ -18,6 +18,7 @@ from quadcbf.safety.config import FILTER_KINDS, SafetyConfig
 from quadcbf.safety.filters import SafetyFilter, make_filter
 from quadcbf.safety.ground import WorldConfig
 from quadcbf.safety.kernel import N_FLAGS, FilterParams
+from quadcbf.safety.observer import observer_state
 from quadcbf.safety.obstacles import COL_CENTER, pack
 from quadcbf.safety.qp import DEFAULT_SLACK_WEIGHT
 from quadcbf.safety.workspace import rotor_work, velocity_work
@@ -59,10 +60,12 @@ def scenario_filter_params(scenario: Scenario) -> tuple[FilterParams, RobustBoun
     base = filter_params(scenario.safety, scenario.vehicle_radius_m, scenario.gains, scenario.world)
     return base._replace(disturbance_accel_m_s2=bounds.disturbance_accel_m_s2,
                          disturbance_vertical_m_s2=bounds.disturbance_vertical_m_s2, gain_error=bounds.gain_error,
+                         gain_center=bounds.gain_center,
                          velocity_error_m_s=bounds.velocity_error_m_s,
                          inflation_m=bounds.position_error_m + bounds.obstacle_error_m,
                          latency_s=bounds.latency_s, accel_bound_m_s2=vehicle_accel_bound(scenario),
-                         estimate_bounds=np.zeros(2), normalized_cone=scenario.safety.robust != "off"), bounds
+                         estimate_bounds=np.zeros(2), normalized_cone=scenario.safety.robust != "off",
+                         observer=observer_state()), bounds
 
 
 def scenario_filter(scenario: Scenario, solver: str = "active-set") -> SafetyFilter:

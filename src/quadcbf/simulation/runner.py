@@ -344,13 +344,15 @@ def flight_meta(scenario: Scenario, label: str, level: str | None, builtin_filte
 
     world, sensing, plant = scenario.world, scenario.sensing, scenario.plant
     fp, bounds = scenario_filter_params(scenario)
+    arrays = ("estimate_bounds", "observer")  # live state of the flight, not settings
     filter_settings = {k: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v))
-                       for k, v in fp._asdict().items() if k != "estimate_bounds"} if builtin_filter else None
+                       for k, v in fp._asdict().items() if k not in arrays} if builtin_filter else None
     return {
         "filter_params": filter_settings,
         "robust": {"mode": scenario.safety.robust, "sources": bounds.sources,
                    "disturbance_accel_m_s2": bounds.disturbance_accel_m_s2,
                    "disturbance_vertical_m_s2": bounds.disturbance_vertical_m_s2, "gain_error": bounds.gain_error,
+                   "gain_center": bounds.gain_center,
                    "position_error_m": bounds.position_error_m, "velocity_error_m_s": bounds.velocity_error_m_s,
                    "latency_s": bounds.latency_s, "obstacle_error_m": bounds.obstacle_error_m,
                    "live_position_error": bounds.live_position_error,
