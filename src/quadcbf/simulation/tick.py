@@ -8,6 +8,10 @@
 The records: ``FlightInputs`` (everything fixed for the flight), ``FlightWork`` (what a flight carries from
 tick to tick, allocated once) and ``FlightBuffers`` (the per-tick log). The controller and the filters see
 the estimate ``work.x_hat`` and the obstacles as the filter knows them; the plant is the true vehicle.
+
+The three steps the loops call are inlined into ``loop.fly`` (inline="always"): a compiled call taking the
+three records copies their ~74 arrays (some 4 KB of array structs) into the callee and increments and
+decrements each array's reference count, about 0.5 us per call and 1.5 us of the 4.5 us tick before.
 """
 
 from __future__ import annotations
@@ -112,7 +116,7 @@ def update_known(known, obstacles, x_hat, t, detection_range_m):
             known[i] = surface_distance(x_hat[0], x_hat[1], x_hat[2], obstacles[i], t) <= detection_range_m
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sense_and_guide(inp, work, log, k, x):
     """The tick up to the nominal command: log the truth, the wind and the estimate, update the known
     obstacles, write the reference row and work.v_nom. Returns the reference clock's rate sigma."""
@@ -135,7 +139,7 @@ def sense_and_guide(inp, work, log, k, x):
                          work.known, inp.filter.safe_extra_m, log.reference[r], work.v_nom)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def finish_tick(inp, work, log, k, rotor_cmd, thrusts, f, M, v_cmd, slack, thrusts_nom, sigma):
     """Log the command; update the integral (anti-windup against the filter's correction), the reference
     clock and the delay line."""
@@ -158,7 +162,7 @@ def correction(work, v_cmd, thrusts, thrusts_nom, inp):
             v_cmd[2] - v_nom[2] + x[14] * extra / m)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def physics_forcing(inp, work, log, k, j):
     """Set work.forcing for physics step j of tick k and return the rotor command in effect then."""
     step = k * inp.substeps + j
