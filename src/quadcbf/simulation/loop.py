@@ -23,7 +23,7 @@ from quadcbf.safety.config import KIND_C3BF_ROTOR, KIND_NONE
 from quadcbf.safety.kernel import rotor_filter_into, velocity_filter_into
 from quadcbf.simulation.clock import cycles
 from quadcbf.simulation.flight_stats import accumulate, finish, stats_start
-from quadcbf.simulation.tick import finish_tick, physics_forcing, sense_and_guide
+from quadcbf.simulation.tick import finish_command, sense_and_guide, step_forcing
 
 DIVERGED_SPEED_M_S = 1e3
 """A speed no multirotor reaches (Mach 3): above it the integration has diverged."""
@@ -99,11 +99,13 @@ def fly(inp, work, log, stats):
             wrench = np.ascontiguousarray(inp.vehicle.allocation) @ thrusts
             f = wrench[0]
             M = (wrench[1], wrench[2], wrench[3])
-        finish_tick(inp, work, log, k, rotor_cmd, thrusts, f, M, v_cmd, slack, thrusts_nom, sigma)
+        finish_command(log.command[r], work.guide, work.x_hat, work.v_nom, work.delay, inp.dt_control_s, inp.gains,
+                       inp.vehicle.mass_kg, k, rotor_cmd, thrusts, f, M, v_cmd, slack, thrusts_nom, sigma)
         if streamed:
             accumulate(stats, k, log, r, filtered)
         for j in range(inp.substeps):
-            cmd = physics_forcing(inp, work, log, k, j)
+            cmd = step_forcing(inp.pushes, inp.dt_control_s, inp.substeps, inp.delay_steps, inp.x0, work.forcing,
+                               work.delay, log.wind[r], k, j)
             rk4_step_into(x, cmd, dt_phys, inp.plant, work.forcing, work.rk4, work.rotor_target)
         if not state_is_sane(x):
             return k, cycles() - start, x

@@ -9,9 +9,13 @@ The records: ``FlightInputs`` (everything fixed for the flight), ``FlightWork`` 
 tick to tick, allocated once) and ``FlightBuffers`` (the per-tick log). The controller and the filters see
 the estimate ``work.x_hat`` and the obstacles as the filter knows them; the plant is the true vehicle.
 
-The three steps the loops call are inlined into ``loop.fly`` (inline="always"): a compiled call taking the
-three records copies their ~74 arrays (some 4 KB of array structs) into the callee and increments and
-decrements each array's reference count, about 0.5 us per call and 1.5 us of the 4.5 us tick before.
+Cost of the records in compiled code: numba increments every array's reference count when a function that
+receives it starts and decrements it when it ends, and a NamedTuple argument counts all its arrays (the three
+records hold about 74). A compiled call ``step(inp, work, log, ...)`` therefore did some 150 atomic reference
+count updates and copied about 4 KB of array structs; inlining it saves the copy, not the counting (numba
+binds the inlined arguments to new variables, which increments them all again). So ``loop.fly`` calls the
+steps on the fields they need: ``sense_and_guide`` inlined, ``finish_command`` and ``step_forcing`` (the
+bodies of ``finish_tick`` and ``physics_forcing``, which the Python loops call with the records).
 """
 
 from __future__ import annotations
@@ -139,34 +143,50 @@ def sense_and_guide(inp, work, log, k, x):
                          work.known, inp.filter.safe_extra_m, log.reference[r], work.v_nom)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def finish_tick(inp, work, log, k, rotor_cmd, thrusts, f, M, v_cmd, slack, thrusts_nom, sigma):
     """Log the command; update the integral (anti-windup against the filter's correction), the reference
-    clock and the delay line."""
-    write_command(log.command[log_row(log, k)], rotor_cmd, thrusts, f, M, work.v_nom, v_cmd, slack, thrusts_nom)
-    integral_update(work.guide.e_i, work.guide.e_x, inp.dt_control_s, inp.gains,
-                    correction(work, v_cmd, thrusts, thrusts_nom, inp))
-    advance_clock(work.guide, sigma, inp.dt_control_s)
-    delay_push(work.delay, k, rotor_cmd)
+    clock and the delay line (finish_command on the records' fields)."""
+    finish_command(log.command[log_row(log, k)], work.guide, work.x_hat, work.v_nom, work.delay, inp.dt_control_s,
+                   inp.gains, inp.vehicle.mass_kg, k, rotor_cmd, thrusts, f, M, v_cmd, slack, thrusts_nom, sigma)
+
+
+@njit(cache=True, inline="always")
+def finish_command(command_row, guide, x_hat, v_nom, delay, dt_control_s, gains, mass_kg, k, rotor_cmd, thrusts, f,
+                   M, v_cmd, slack, thrusts_nom, sigma):
+    """finish_tick on the fields it needs (what loop.fly calls: module docstring)."""
+    write_command(command_row, rotor_cmd, thrusts, f, M, v_nom, v_cmd, slack, thrusts_nom)
+    integral_update(guide.e_i, guide.e_x, dt_control_s, gains,
+                    correction(x_hat, v_nom, v_cmd, thrusts, thrusts_nom, mass_kg))
+    advance_clock(guide, sigma, dt_control_s)
+    delay_push(delay, k, rotor_cmd)
 
 
 @njit(cache=True)
-def correction(work, v_cmd, thrusts, thrusts_nom, inp):
+def correction(x, v_nom, v_cmd, thrusts, thrusts_nom, m):
     """The filter's change to the command as a world vector (a 3-tuple): of the velocity, or of the thrust's
-    acceleration R e3 sum(f - f_nom) / m at the rotor level (control/integral.py's anti-windup)."""
+    acceleration R e3 sum(f - f_nom) / m at the rotor level (control/integral.py's anti-windup); x the
+    estimate, m the believed mass."""
     extra = 0.0
     for j in range(4):
         extra += thrusts[j] - thrusts_nom[j]
-    x, v_nom, m = work.x_hat, work.v_nom, inp.vehicle.mass_kg
     return (v_cmd[0] - v_nom[0] + x[8] * extra / m, v_cmd[1] - v_nom[1] + x[11] * extra / m,
             v_cmd[2] - v_nom[2] + x[14] * extra / m)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def physics_forcing(inp, work, log, k, j):
-    """Set work.forcing for physics step j of tick k and return the rotor command in effect then."""
-    step = k * inp.substeps + j
-    dt = inp.dt_control_s / inp.substeps
-    push_forcing_into(inp.pushes, step * dt, (step + 1) * dt, work.forcing.force_world, work.forcing.torque_body)
-    work.forcing.wind_world[:] = log.wind[log_row(log, k)]
-    return delay_command(work.delay, step, inp.delay_steps, inp.substeps, inp.x0[18:22])
+    """Set work.forcing for physics step j of tick k and return the rotor command in effect then
+    (step_forcing on the records' fields)."""
+    return step_forcing(inp.pushes, inp.dt_control_s, inp.substeps, inp.delay_steps, inp.x0, work.forcing,
+                        work.delay, log.wind[log_row(log, k)], k, j)
+
+
+@njit(cache=True, inline="always")
+def step_forcing(pushes, dt_control_s, substeps, delay_steps, x0, forcing, delay, wind, k, j):
+    """physics_forcing on the fields it needs (what loop.fly calls: module docstring); wind the tick's log row."""
+    step = k * substeps + j
+    dt = dt_control_s / substeps
+    push_forcing_into(pushes, step * dt, (step + 1) * dt, forcing.force_world, forcing.torque_body)
+    forcing.wind_world[:] = wind
+    return delay_command(delay, step, delay_steps, substeps, x0[18:22])
