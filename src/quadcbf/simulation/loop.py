@@ -23,7 +23,7 @@ from quadcbf.safety.config import KIND_C3BF_ROTOR, KIND_NONE
 from quadcbf.safety.kernel import rotor_filter_into, velocity_filter_into
 from quadcbf.simulation.clock import cycles
 from quadcbf.simulation.flight_stats import accumulate, finish, stats_start
-from quadcbf.simulation.tick import finish_command, sense_and_guide, step_forcing
+from quadcbf.simulation.tick import finish_command, sense_and_guide_into, step_forcing
 
 DIVERGED_SPEED_M_S = 1e3
 """A speed no multirotor reaches (Mach 3): above it the integration has diverged."""
@@ -77,7 +77,8 @@ def fly(inp, work, log, stats):
             _clear_outcome(log)
             stats.cnt[-1] = k
         t = k * inp.dt_control_s
-        sigma = sense_and_guide(inp, work, log, k, x)
+        sigma = sense_and_guide_into(inp, log, k, x, work.turbulence, work.gust, work.estimator, work.x_hat,
+                                     work.known, work.guide, work.v_nom)
         x_hat, ref = work.x_hat, log.reference[r]
         v_cmd = work.v_nom
         slack = 0.0

@@ -14,8 +14,9 @@ receives it starts and decrements it when it ends, and a NamedTuple argument cou
 records hold about 74). A compiled call ``step(inp, work, log, ...)`` therefore did some 150 atomic reference
 count updates and copied about 4 KB of array structs; inlining it saves the copy, not the counting (numba
 binds the inlined arguments to new variables, which increments them all again). So ``loop.fly`` calls the
-steps on the fields they need: ``sense_and_guide`` inlined, ``finish_command`` and ``step_forcing`` (the
-bodies of ``finish_tick`` and ``physics_forcing``, which the Python loops call with the records).
+steps on the fields they need: ``sense_and_guide_into``, ``finish_command`` and ``step_forcing``, inlined,
+the bodies of ``sense_and_guide``, ``finish_tick`` and ``physics_forcing`` (which the Python loops call
+with the records).
 """
 
 from __future__ import annotations
@@ -120,27 +121,35 @@ def update_known(known, obstacles, x_hat, t, detection_range_m):
             known[i] = surface_distance(x_hat[0], x_hat[1], x_hat[2], obstacles[i], t) <= detection_range_m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def sense_and_guide(inp, work, log, k, x):
     """The tick up to the nominal command: log the truth, the wind and the estimate, update the known
-    obstacles, write the reference row and work.v_nom. Returns the reference clock's rate sigma."""
+    obstacles, write the reference row and work.v_nom. Returns the reference clock's rate sigma
+    (sense_and_guide_into with work's fields)."""
+    return sense_and_guide_into(inp, log, k, x, work.turbulence, work.gust, work.estimator, work.x_hat, work.known,
+                                work.guide, work.v_nom)
+
+
+@njit(cache=True, inline="always")
+def sense_and_guide_into(inp, log, k, x, turbulence, gust, estimator, x_hat, known, guide, v_nom):
+    """sense_and_guide on the flight work's fields it needs (what loop.fly calls: module docstring)."""
     t = k * inp.dt_control_s
     r = log_row(log, k)
     log.state[r] = x
-    turbulence_step(work.turbulence, inp.turbulence, inp.wind_seed, k, turbulence_airspeed(inp.wind_mean_world, x[3:6]),
-                    x[2] - inp.ground_z_m, inp.wind_mean_world, work.gust)
+    turbulence_step(turbulence, inp.turbulence, inp.wind_seed, k, turbulence_airspeed(inp.wind_mean_world, x[3:6]),
+                    x[2] - inp.ground_z_m, inp.wind_mean_world, gust)
     for a in range(3):
-        log.wind[r, a] = inp.wind_mean_world[a] + work.gust[a]
-    ws = work.estimator[0]
-    estimator_tick(ws, inp.estimator, k, x, work.x_hat)
-    log.estimate[r] = work.x_hat
+        log.wind[r, a] = inp.wind_mean_world[a] + gust[a]
+    ws = estimator[0]
+    estimator_tick(ws, inp.estimator, k, x, x_hat)
+    log.estimate[r] = x_hat
     if inp.live_position_error:
         inp.filter.estimate_bounds[0] = position_error_bound(ws, ESTIMATE_SIGMAS)
     if inp.live_velocity_error:
         inp.filter.estimate_bounds[1] = velocity_error_bound(ws, ESTIMATE_SIGMAS)
-    update_known(work.known, inp.obstacles, work.x_hat, t, inp.detection_range_m)
-    return guidance_tick(k, t, work.x_hat, x, inp.gains, inp.guide, inp.guide_data, work.guide, inp.obstacles,
-                         work.known, inp.filter.safe_extra_m, log.reference[r], work.v_nom)
+    update_known(known, inp.obstacles, x_hat, t, inp.detection_range_m)
+    return guidance_tick(k, t, x_hat, x, inp.gains, inp.guide, inp.guide_data, guide, inp.obstacles,
+                         known, inp.filter.safe_extra_m, log.reference[r], v_nom)
 
 
 @njit(cache=True)
