@@ -147,3 +147,13 @@ def test_the_html_report_is_self_contained_with_plots_and_replay_commands(report
     assert not re.search(r"(src|href)=['\"](https?:|//|[^'\"d#])", html)  # nothing outside the file
     assert replay_command(out, 0).split(" --replay")[0] in html and "--replay" in html
     assert "Worst flights" in html and "Provenance" in html and "<script" not in html
+
+
+def test_a_rare_rate_is_never_printed_as_zero_or_one_hundred():
+    from quadcbf.campaigns.report import percent_text
+
+    assert percent_text(1 / 2500) == "0.04"  # one collision in the 10,000-flight study's 2,500 per filter
+    assert percent_text(2499 / 2500) == "99.96"
+    assert percent_text(0.0) == "0.0" and percent_text(1.0) == "100.0" and percent_text(3 / 50) == "6.0"
+    assert percent_text(0.0714) == "7.1"  # the usual one decimal
+    assert percent_text(1e-9) == "0.0000"  # at most four decimals

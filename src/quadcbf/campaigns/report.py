@@ -45,12 +45,22 @@ def _value_text(value: Any) -> str:
     return "-" if value is None else str(value)
 
 
+def percent_text(fraction: float) -> str:
+    """A fraction as a percentage with one decimal, or as many more as it takes (up to 4) for a rate that is not
+    0 or 1 not to read as 0.0 or 100.0: one collision in 2,500 flights is 0.04, never 0.0."""
+    p = 100.0 * fraction
+    decimals = 1
+    while decimals < 4 and ((p > 0.0 and round(p, decimals) == 0.0) or (p < 100.0 and round(p, decimals) == 100.0)):
+        decimals += 1
+    return f"{p:.{decimals}f}"
+
+
 def _rate_cell(prefix: str) -> Column:
     def value(s: dict) -> str | None:
         if s.get(f"{prefix}_rate") is None:
             return None
-        return (f"{100 * s[f'{prefix}_rate']:.1f} [{100 * s[f'{prefix}_ci_low']:.1f}, "
-                f"{100 * s[f'{prefix}_ci_high']:.1f}]")
+        return (f"{percent_text(s[f'{prefix}_rate'])} [{percent_text(s[f'{prefix}_ci_low'])}, "
+                f"{percent_text(s[f'{prefix}_ci_high'])}]")
     return Column(f"{prefix.replace('_', ' ')} % [95 % CI]", value)
 
 
