@@ -53,8 +53,10 @@ def tup(a):
 
 @njit(cache=True, inline="always")
 def arr(a):
+    """A 3-vector (tuple or array) as a new array."""
     out = np.empty(3)
-    out[0], out[1], out[2] = a
+    for i in range(3):
+        out[i] = a[i]
     return out
 
 

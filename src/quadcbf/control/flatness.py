@@ -5,7 +5,7 @@ psi, psi', psi'', this builds R_d = [b1d b2d b3d] as in Lee et al. (2010):
     b3d = F/|F|,  b1c = [cos psi, sin psi, 0],  b2d = b3d x b1c / |b3d x b1c|,  b1d = b2d x b3d
 and differentiates it exactly, giving Omega_d = vee(R_d^T R_d') and
 Omega_d' = vee(R_d^T R_d'' - hat(Omega_d)^2). With F' = m j_d and F'' = m s_d this is the
-differential-flatness feed-forward of Mellinger & Kumar (2011). Vectors are tuples (V.py).
+differential-flatness feed-forward of Mellinger & Kumar (2011). Vectors are tuples (math3d.py).
 """
 
 from __future__ import annotations

@@ -35,7 +35,13 @@ from quadcbf.safety.obstacles import BOX, COL_AXIS, COL_CENTER, COL_SHAPE, COL_V
 from quadcbf.safety.qp import STATUS_SOLVED, solve_projection_qp_into
 from quadcbf.safety.relative import relative_state
 from quadcbf.safety.rows import rotor_rows, rotor_rows_into, row_count, velocity_rows, velocity_rows_into
-from quadcbf.safety.workspace import RotorWork, VelocityWork, rotor_work, velocity_work  # noqa: F401  (re-exported)
+from quadcbf.safety.workspace import (  # noqa: F401  (RotorWork, VelocityWork re-exported)
+    RotorWork,
+    VelocityWork,
+    rotor_work,
+    thrust_box,
+    velocity_work,
+)
 from quadcbf.vehicle import GRAVITY_M_S2
 
 STALL_MIN_SPEED_M_S = 0.2
@@ -270,10 +276,19 @@ def velocity_problem(x, t, a_d, obstacles, known, fp, kv_over_m):
     """The velocity-level QP: rows (G u <= b), barrier values, inside flags, and the speed box."""
     G, b, h, inside = velocity_rows(x, t, a_d, obstacles, fp, kv_over_m)
     drop_unknown(known, G, b, h, inside)
-    lo, hi = np.full(3, -fp.v_max_m_s), np.full(3, fp.v_max_m_s)
-    if fp.normalized_cone:  # robust settings: keep the commanded tilt within TILT_LIMIT_DEG (tilt_box)
-        tilt_box(x[3:6], a_d, kv_over_m, lo, hi)
+    lo, hi = np.empty(3), np.empty(3)
+    speed_box(x, a_d, fp, kv_over_m, lo, hi)
     return G, b, h, inside, lo, hi
+
+
+@njit(cache=True)
+def speed_box(x, a_d, fp, kv_over_m, lo, hi):
+    """lo, hi (3,) = the command's box: +-v_max, narrowed by tilt_box with the robust settings (which keep the
+    commanded tilt within TILT_LIMIT_DEG)."""
+    for i in range(3):
+        lo[i], hi[i] = -fp.v_max_m_s, fp.v_max_m_s
+    if fp.normalized_cone:
+        tilt_box(x[3:6], a_d, kv_over_m, lo, hi)
 
 
 @njit(cache=True)
@@ -294,8 +309,7 @@ def rotor_problem(x, t, obstacles, known, fp, veh):
     """The rotor-level QP on q = p + l R e3 (whose safe radius grows by l), with the thrust box."""
     G, b, h, inside = rotor_rows(x, t, obstacles, fp, veh)
     drop_unknown(known, G, b, h, inside)
-    lo = np.full(4, veh.thrust_coefficient * veh.rotor_speed_min_rad_s**2)
-    hi = np.full(4, veh.thrust_coefficient * veh.rotor_speed_max_rad_s**2)
+    lo, hi = thrust_box(veh)
     return G, b, h, inside, lo, hi
 
 
@@ -319,10 +333,7 @@ def velocity_filter_into(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_ou
     h, inside, lo, hi, u = work.h, work.inside, work.lo, work.hi, work.u
     velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside)
     drop_unknown(known, G, b, h, inside)
-    if fp.normalized_cone:  # robust settings: this tick's tilt box (velocity_problem's), from the full box
-        for i in range(3):
-            lo[i], hi[i] = -fp.v_max_m_s, fp.v_max_m_s
-        tilt_box(x[3:6], a_d, kv_over_m, lo, hi)
+    speed_box(x, a_d, fp, kv_over_m, lo, hi)  # this tick's (the tilt box moves with the velocity)
     for i in range(h_out.shape[0]):  # not h_out[:] = ...: numba's slice assignment allocates a copy
         h_out[i] = h[i]
     floats, flags, indices = work.qp_floats, work.qp_flags, work.qp_indices

@@ -62,7 +62,7 @@ def relative_tuples(q, q_dot, obstacle, t, safe_extra_m, use_cone):
     """relative_state with p_rel and v_rel as 3-tuples and P as a row-major 9-tuple: what the rows use every
     tick, so that spheres and cylinders allocate nothing (the arithmetic is the arrays' own, entry by entry)."""
     if obstacle[COL_SHAPE] == BOX:
-        p_arr, v_arr, P_arr, fallback = box_relative_state(as_array(q), as_array(q_dot), obstacle, t, safe_extra_m,
+        p_arr, v_arr, P_arr, fallback = box_relative_state(V.arr(q), V.arr(q_dot), obstacle, t, safe_extra_m,
                                                            use_cone, SMOOTHING_EPS_M_S)
         return V.tup(p_arr), V.tup(v_arr), matrix_tuple(P_arr), obstacle[COL_RADIUS], fallback
     vel = (obstacle[COL_VELOCITY], obstacle[COL_VELOCITY + 1], obstacle[COL_VELOCITY + 2])
@@ -89,14 +89,6 @@ def relative_tuples(q, q_dot, obstacle, t, safe_extra_m, use_cone):
 
 IDENTITY9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
-
-@njit(cache=True)
-def as_array(a):
-    """A 3-vector (array or tuple) as a new array (boxes' geometry works on arrays)."""
-    out = np.empty(3)
-    for i in range(3):
-        out[i] = a[i]
-    return out
 
 
 @njit(cache=True)

@@ -65,24 +65,18 @@ def barrier_gradient(p_rel, v_rel, P, r, use_cone, kappa, fallback, normalized=F
 
 
 @njit(cache=True)
-def normalised(row, rhs):
-    scale = np.sqrt(np.sum(row * row))
+def normalise_row(G, b, k, rhs):
+    """b[k] = rhs, then row k and b[k] divided by the row's norm (its squares summed in column order), both left
+    as they are when the row vanishes: every row of both levels is a unit row."""
+    scale = 0.0
+    for j in range(G.shape[1]):
+        scale += G[k, j] * G[k, j]
+    scale = np.sqrt(scale)
+    b[k] = rhs
     if scale > 1e-12:
-        return row / scale, rhs / scale
-    return row, rhs
-
-
-@njit(cache=True)
-def write_normalised(G, b, k, row, rhs):
-    """G[k], b[k] = the row (a 3-tuple) and its right-hand side over the row's norm (as ``normalised``, whose
-    sum of squares runs in the same order), left as they are when the row vanishes."""
-    scale = np.sqrt(row[0] * row[0] + row[1] * row[1] + row[2] * row[2])
-    if scale > 1e-12:
-        G[k, 0], G[k, 1], G[k, 2] = row[0] / scale, row[1] / scale, row[2] / scale
+        for j in range(G.shape[1]):
+            G[k, j] = G[k, j] / scale
         b[k] = rhs / scale
-    else:
-        G[k, 0], G[k, 1], G[k, 2] = row[0], row[1], row[2]
-        b[k] = rhs
 
 
 @njit(cache=True)
@@ -193,7 +187,9 @@ def velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside):
             else:
                 gP, c0, _, _ = barrier_row(p, v, obstacles, i, t, fp, 0.0, False, fp.robust_kappa, True)
                 rhs = dot3(gP, alpha) + c0  # the robust distance row pays for every d in the set instead
-            write_normalised(G, b, block * geometric + i, V.scale(beta * kv_over_m, gP), rhs)
+            k = block * geometric + i
+            G[k, 0], G[k, 1], G[k, 2] = V.scale(beta * kv_over_m, gP)
+            normalise_row(G, b, k, rhs)
 
 
 @njit(cache=True)
@@ -277,10 +273,4 @@ def rotor_rows_into(x, t, obstacles, fp, veh, G, b, h, inside, Gq, H, RJ):
             k = block * geometric + i
             for j in range(4):
                 G[k, j] = beta * (gP[0] * Gq[0, j] + gP[1] * Gq[1, j] + gP[2] * Gq[2, j])
-            rhs = c0 - dot3(gP, a0)
-            scale = np.sqrt(G[k, 0] * G[k, 0] + G[k, 1] * G[k, 1] + G[k, 2] * G[k, 2] + G[k, 3] * G[k, 3])
-            b[k] = rhs
-            if scale > 1e-12:  # normalised's arithmetic
-                for j in range(4):
-                    G[k, j] = G[k, j] / scale
-                b[k] = rhs / scale
+            normalise_row(G, b, k, c0 - dot3(gP, a0))

@@ -73,7 +73,13 @@ def rotor_work(m, fp, veh):
     """A RotorWork for m obstacles, these filter settings and the vehicle the filter believes in."""
     geometric, rows = most_rows(m, fp)
     floats, flags, indices = qp_workspace(rows, 4)
-    lo = np.full(4, veh.thrust_coefficient * veh.rotor_speed_min_rad_s**2)
-    hi = np.full(4, veh.thrust_coefficient * veh.rotor_speed_max_rad_s**2)
+    lo, hi = thrust_box(veh)
     return RotorWork(np.zeros((rows, 4)), np.zeros(rows), np.zeros(geometric), np.zeros(geometric, dtype=np.bool_),
                      lo, hi, np.zeros(4), np.zeros((3, 4)), np.zeros((3, 3)), np.zeros((3, 3)), floats, flags, indices)
+
+
+@njit(cache=True)
+def thrust_box(veh):
+    """(lo, hi) (4,): the rotor thrusts the vehicle can make (N), the rotor filter's box."""
+    return (np.full(4, veh.thrust_coefficient * veh.rotor_speed_min_rad_s**2),
+            np.full(4, veh.thrust_coefficient * veh.rotor_speed_max_rad_s**2))
