@@ -1,4 +1,4 @@
-"""The robust filters' tilt box (safety/kernel.tilt_box): the horizontal command stays within delta of the
+"""The robust filters' tilt box (safety/tilt.tilt_box): the horizontal command stays within delta of the
 velocity, so the model's horizontal acceleration asks for at most TILT_LIMIT_DEG of tilt; flights of the shipped
 imperfect_world_robust study that tilted to 65-74 deg stay below 60 deg and still reach the goal clear; the
 nominal filter's box is the speed box alone."""
@@ -13,8 +13,9 @@ from quadcbf.campaigns.flights import build_scenario, flight_inputs
 from quadcbf.campaigns.library import load_spec
 from quadcbf.dynamics.state import initial_state
 from quadcbf.safety.config import KIND_C3BF
-from quadcbf.safety.kernel import TILT_LIMIT_DEG, tilt_box, velocity_problem
+from quadcbf.safety.kernel import velocity_problem
 from quadcbf.safety.obstacles import pack, sphere
+from quadcbf.safety.tilt import TILT_LIMIT_DEG, tilt_box
 from quadcbf.simulation.metrics import flight_metrics
 from quadcbf.simulation.runner import simulate
 from quadcbf.vehicle import GRAVITY_M_S2
@@ -68,3 +69,16 @@ def test_flights_that_tilted_past_60_deg_stay_below_it(flight, tilt_before):
     m = flight_metrics(simulate(build_scenario(spec, inputs)))
     assert m["max_tilt_deg"] < 60.0 < tilt_before
     assert not m["collision"] and m["min_clearance_m"] > 0.05 and m["final_goal_distance_m"] < 0.3
+
+
+def test_the_seed_filter_banks_to_60_deg_where_the_robust_one_stays_below_45():
+    """sec7_three_cylinders_minsnap on the flight's clock: the seed's c3bf (robust = "off", the paper's setting,
+    unchanged) tilts to 60 deg; with robust = "auto" the tilt box keeps it below the 45 deg target, clear."""
+    from quadcbf.scenarios.overrides import load_with_overrides
+
+    seed = flight_metrics(simulate(load_with_overrides("sec7_three_cylinders_minsnap"), "c3bf"))
+    robust = flight_metrics(simulate(load_with_overrides("sec7_three_cylinders_minsnap", {"safety.robust": "auto"}),
+                                     "c3bf"))
+    assert seed["max_tilt_deg"] > 55.0
+    assert robust["max_tilt_deg"] < 45.0
+    assert not robust["collision"] and robust["final_position_error_m"] < 0.05

@@ -24,6 +24,7 @@ from quadcbf.safety.kernel import (
 )
 from quadcbf.safety.observer import observe, remember_command
 from quadcbf.safety.qp_solvers import ProjectionSolver, make_solver
+from quadcbf.safety.rows import row_count
 from quadcbf.vehicle import VehicleArrays
 
 
@@ -132,7 +133,9 @@ class RotorFilter:
         G, b, h, inside, lo, hi = rotor_problem(x, t, self.obstacles, self.known, fp, self.vehicle)
         out.barrier[:] = h[:len(self.obstacles)]
         f, status, out.slack = self.solver.solve(nominal, G, b, lo, hi)
-        mark_outcome(G, b, f, nominal, inside, status, False, out.active, out.flags)
+        geometric, blocks = row_count(len(self.obstacles), fp)
+        n = geometric * blocks  # the obstacle and ground rows (the tilt row, if any, is last)
+        mark_outcome(G[:n], b[:n], f, nominal, inside, status, False, out.active, out.flags)
         return f, out
 
 

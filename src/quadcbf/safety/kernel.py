@@ -35,6 +35,7 @@ from quadcbf.safety.obstacles import BOX, COL_AXIS, COL_CENTER, COL_SHAPE, COL_V
 from quadcbf.safety.qp import STATUS_SOLVED, solve_projection_qp_into
 from quadcbf.safety.relative import relative_state
 from quadcbf.safety.rows import rotor_rows, rotor_rows_into, row_count, velocity_rows, velocity_rows_into
+from quadcbf.safety.tilt import tilt_box, tilt_row_into
 from quadcbf.safety.workspace import (  # noqa: F401  (RotorWork, VelocityWork re-exported)
     RotorWork,
     VelocityWork,
@@ -42,7 +43,6 @@ from quadcbf.safety.workspace import (  # noqa: F401  (RotorWork, VelocityWork r
     thrust_box,
     velocity_work,
 )
-from quadcbf.vehicle import GRAVITY_M_S2
 
 STALL_MIN_SPEED_M_S = 0.2
 STALL_RATIO = 0.25
@@ -52,7 +52,6 @@ TIE_BREAK_RIGHT_MIN = 0.1  # |bias . right| below this: bias upwards instead (ti
 TIE_BREAK_SIDE_MIN_M_S = 0.02  # a blocked command sliding this fast against the bias sets the side instead
 TIE_BREAK_END_MIDDLE_M = 0.1  # within this of a lying cylinder's middle, go round its end to the right
 ACTIVE_TOL = 1e-7
-TILT_LIMIT_DEG = 50.0  # the robust filters' bound on the tilt their command asks for (tilt_box)
 CHANGED_TOL = 1e-12  # a command differing from the nominal by more than this (any entry) counts as changed
 
 FLAG_CHANGED, FLAG_INFEASIBLE, FLAG_TIE_BREAK, FLAG_INSIDE = 0, 1, 2, 3
@@ -292,23 +291,14 @@ def speed_box(x, a_d, fp, kv_over_m, lo, hi):
 
 
 @njit(cache=True)
-def tilt_box(v, a_d, kv_over_m, lo, hi):
-    """Narrow the horizontal speed box to |u_i - v_i| <= delta (i = x, y), so that the model's horizontal
-    acceleration |a_d,h + (k_v/m)(u_h - v_h)| <= |a_d,h| + (k_v/m) sqrt(2) delta stays within g tan(TILT_LIMIT_DEG)
-    (at least a quarter of it for the command: a fast reference does not take all)."""
-    a_max = GRAVITY_M_S2 * np.tan(np.radians(TILT_LIMIT_DEG))
-    a_ref = np.sqrt(a_d[0] * a_d[0] + a_d[1] * a_d[1])
-    delta = max(a_max - a_ref, 0.25 * a_max) / (kv_over_m * np.sqrt(2.0))
-    for i in range(2):
-        lo[i] = min(max(lo[i], v[i] - delta), hi[i])
-        hi[i] = max(min(hi[i], v[i] + delta), lo[i])
-
-
-@njit(cache=True)
 def rotor_problem(x, t, obstacles, known, fp, veh):
     """The rotor-level QP on q = p + l R e3 (whose safe radius grows by l), with the thrust box."""
     G, b, h, inside = rotor_rows(x, t, obstacles, fp, veh)
     drop_unknown(known, G, b, h, inside)
+    if fp.normalized_cone:  # the robust settings: and the tilt row, last (tilt.tilt_row_into)
+        n = G.shape[0]
+        G, b = np.vstack((G, np.zeros((1, 4)))), np.append(b, 0.0)
+        tilt_row_into(x, veh, G, b, n)
     lo, hi = thrust_box(veh)
     return G, b, h, inside, lo, hi
 
@@ -359,16 +349,21 @@ def rotor_filter(x, t, thrusts_nom, obstacles, known, fp, veh, h_out, active_out
 @njit(cache=True)
 def rotor_filter_into(x, t, thrusts_nom, obstacles, known, fp, veh, h_out, active_out, flags_out, work):
     """rotor_filter on the flight's RotorWork ``work``; returns (f, slack) with f = work.f (the next call
-    overwrites it). Allocates nothing."""
+    overwrites it). Allocates nothing. With the robust settings the QP has one more row, the tilt barrier's."""
     geometric, blocks = row_count(obstacles.shape[0], fp)
-    G, b = work.G[:geometric * blocks], work.b[:geometric * blocks]
+    n = geometric * blocks
+    G, b = work.G[:n], work.b[:n]
     h, inside, f = work.h, work.inside, work.f
     rotor_rows_into(x, t, obstacles, fp, veh, G, b, h, inside, work.Gq, work.H, work.RJ)
     drop_unknown(known, G, b, h, inside)
     for i in range(h_out.shape[0]):
         h_out[i] = h[i]
-    status, slack = solve_projection_qp_into(thrusts_nom, G, b, work.lo, work.hi, fp.slack_weight, f,
-                                             work.qp_floats, work.qp_flags, work.qp_indices)
+    rows = n
+    if fp.normalized_cone:  # the robust settings: and the tilt row, last (tilt.tilt_row_into)
+        tilt_row_into(x, veh, work.G, work.b, n)
+        rows = n + 1
+    status, slack = solve_projection_qp_into(thrusts_nom, work.G[:rows], work.b[:rows], work.lo, work.hi,
+                                             fp.slack_weight, f, work.qp_floats, work.qp_flags, work.qp_indices)
     mark_outcome(G, b, f, thrusts_nom, inside, status, False, active_out, flags_out)
     return f, slack
 

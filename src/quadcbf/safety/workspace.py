@@ -37,8 +37,8 @@ class RotorWork(NamedTuple):
     """The rotor filter's rows (rows.rotor_rows_into) and their scratch, the thrust box, the thrusts, and the
     QP's workspace."""
 
-    G: np.ndarray  # (rows, 4)
-    b: np.ndarray  # (rows,)
+    G: np.ndarray  # (rows + 1, 4): and the tilt row
+    b: np.ndarray  # (rows + 1,)
     h: np.ndarray  # (geometric,)
     inside: np.ndarray  # (geometric,) bool
     lo: np.ndarray  # (4,) the least rotor thrust (N)
@@ -72,6 +72,7 @@ def velocity_work(m, fp):
 def rotor_work(m, fp, veh):
     """A RotorWork for m obstacles, these filter settings and the vehicle the filter believes in."""
     geometric, rows = most_rows(m, fp)
+    rows += 1  # the tilt row (tilt.tilt_row_into)
     floats, flags, indices = qp_workspace(rows, 4)
     lo, hi = thrust_box(veh)
     return RotorWork(np.zeros((rows, 4)), np.zeros(rows), np.zeros(geometric), np.zeros(geometric, dtype=np.bool_),
