@@ -250,7 +250,7 @@ def paper_dir(paper_run):
 
 def test_paper_progress_bar_counts_every_flight(paper_dir):
     _, _, stderr = paper_dir
-    total = 2 * len(PAPER_SCENARIOS)
+    total = 3 * len(PAPER_SCENARIOS)  # none, c3bf, and c3bf with robust = "auto"
     shown = {int(n) for n in re.findall(rf"(?<!\d)(\d+)/{total}(?!\d)", stderr)}
     assert shown == set(range(total + 1)), stderr[-500:]
 
@@ -282,7 +282,7 @@ def test_every_section_vii_plot_shows_data_in_every_axes(paper_run):
 def test_paper_baseline_collides_and_c3bf_keeps_the_safe_radius(paper_dir):
     out, _, _ = paper_dir
     results = json.loads((out / "results.json").read_text())["flights"]
-    assert len(results) == 2 * len(PAPER_SCENARIOS)
+    assert len(results) == 3 * len(PAPER_SCENARIOS)
     by = {(m["scenario"], m["filter"]): m for m in results}
     for scenario in PAPER_SCENARIOS:
         assert by[(scenario, "none")]["collision"], scenario
@@ -294,3 +294,23 @@ def test_paper_baseline_collides_and_c3bf_keeps_the_safe_radius(paper_dir):
     for scenario in ("sec7_two_cylinders_minsnap", "sec7_three_cylinders_minsnap"):  # DESIGN.md sec. 9
         assert by[(scenario, "c3bf")]["rotor_collision"] and not by[(scenario, "c3bf")]["collision"], scenario
     assert by[("edge_close_obstacle", "c3bf")]["collision"]  # the documented unavoidable case
+
+
+def test_paper_adds_a_robust_auto_row_per_scenario(paper_dir):
+    """Each scenario's c3bf also flies with robust = "auto" (its own row, its flight files, no plots): clear
+    wherever the seed's filter is, and below 45 deg of tilt where the seed's banks to 60 (the tilt box)."""
+    out, output, _ = paper_dir
+    results = json.loads((out / "results.json").read_text())["flights"]
+    by = {(m["scenario"], m["filter"]): m for m in results}
+    for scenario in PAPER_SCENARIOS:
+        robust = by[(scenario, "c3bf, robust auto")]
+        assert robust["collision"] == by[(scenario, "c3bf")]["collision"], scenario
+        assert robust["max_tilt_deg"] < 45.0 or scenario == "edge_close_obstacle", scenario
+    seed, robust = (by[("sec7_three_cylinders_minsnap", f)]["max_tilt_deg"] for f in ("c3bf", "c3bf, robust auto"))
+    assert seed > 55.0 > 45.0 > robust
+    saved = json.loads((out / "sec7_two_spheres" / "c3bf-robust-auto" / "metrics.json").read_text())
+    assert saved["filter"] == "c3bf, robust auto" and saved["parameters"]["safety"]["robust"] == "auto"
+    assert saved["robust"]["mode"] == "auto" and saved["robust"]["disturbance_accel_m_s2"] == 0.0  # no wind
+    html = (out / "report.html").read_text()
+    assert "The robust rows and their margins" in html and "sec7_two_spheres: disturbance_accel 0 m/s^2" in html
+    assert "c3bf, robust auto" in (out / "tables.md").read_text() and "c3bf, robust auto" in output

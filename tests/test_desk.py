@@ -315,7 +315,8 @@ def test_metrics_and_results_carry_provenance_and_the_report_shows_it(short_toml
     assert re.search(r"command wall time \d+\.\d s", done.stdout)
     results = json.loads((out / "results.json").read_text())
     assert [(m["scenario"], m["filter"]) for m in results["flights"]] == [
-        ("short", "none"), ("short", "c3bf"), ("second", "none"), ("second", "c3bf")]
+        ("short", "none"), ("short", "c3bf"), ("short", "c3bf, robust auto"),
+        ("second", "none"), ("second", "c3bf"), ("second", "c3bf, robust auto")]
     assert results["scenarios"]["second"]["obstacles"][0]["radius_m"] == 0.25
     assert results["scenarios"]["short"]["safety"]["kappa"] == 1.5
     prov = results["provenance"]

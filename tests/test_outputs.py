@@ -62,7 +62,8 @@ def test_nan_is_never_written_and_a_failed_write_leaves_nothing(tmp_path):
 def test_the_flight_writer_writes_log_and_metrics_and_refuses_a_nan_log(tmp_path, logs):
     record = save_flight(logs["c3bf"], tmp_path / "ok", plots=False)
     written = json.loads((tmp_path / "ok" / "metrics.json").read_text())
-    assert {k: v for k, v in written.items() if k not in ("provenance", "parameters")} == record["metrics"]
+    assert {k: v for k, v in written.items() if k not in ("provenance", "parameters", "robust")} == record["metrics"]
+    assert written["robust"]["mode"] == "off" and written["robust"]["disturbance_accel_m_s2"] == 0.0
     assert written["parameters"]["name"] == record["metrics"]["scenario"] and written["provenance"]["versions"]
     np.testing.assert_array_equal(FlightLog.load(tmp_path / "ok" / "flight.npz").command, logs["c3bf"].command)
     broken = FlightLog.load(tmp_path / "ok" / "flight.npz")

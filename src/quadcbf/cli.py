@@ -308,20 +308,21 @@ def animate(source: str, out_dir: Path | None, filter_name: str | None, view: st
 @click.option("--scenarios", "scenario_list", default=None, metavar="NAME_OR_PATH,...",
               help="Comma-separated scenarios (shipped names or TOML files) instead of the paper's.")
 @click.option("--no-video", is_flag=True, help="Skip the animations.")
+@click.option("--no-robust", is_flag=True,
+              help="Skip the rows flown with [safety] robust = \"auto\" (one per scenario and filter but none).")
 @click.option("--controller", type=click.Choice(tuple(CONTROLLER_PRESETS)), default=None,
               help="Fly every scenario with this [controller] preset: 'lee' (the full geometric law, the "
                    "scenarios' default) or 'pegasus-example' (the law the seed flew: K_i = 1.5, no moment "
                    "feed-forward).")
 @set_option
 @plot_options
-def paper(out_dir: Path, filters: str, scenario_list: str | None, no_video: bool, controller: str | None,
-          sets: tuple[str, ...], formats: str, dpi: int, titles: str) -> None:
+def paper(out_dir: Path, filters: str, scenario_list: str | None, no_video: bool, no_robust: bool,
+          controller: str | None, sets: tuple[str, ...], formats: str, dpi: int, titles: str) -> None:
     """Reproduce the seed paper: all scenarios x filters, Tables IV-VI, seven plots per flight, report.html."""
     import time
 
-    from quadcbf.paper import paper_scenarios, run_paper
+    from quadcbf.paper import flight_count, paper_scenarios, run_paper
     from quadcbf.reporting.tables import format_terminal_tables
-    from quadcbf.scenarios.library import PAPER_SCENARIOS
 
     start = time.perf_counter()
     names = list(dict.fromkeys(f.strip() for f in filters.split(",") if f.strip()))  # duplicates flown once
@@ -340,11 +341,11 @@ def paper(out_dir: Path, filters: str, scenario_list: str | None, no_video: bool
     scenarios = paper_scenarios(chosen, controller, changes) if (chosen or changes) else None  # refused before flying
     with _output_folder(out_dir):  # kept if any flight finished (results.json is written per flight)
         _compile_notice()
-        bar = FlightBar(len(scenarios or PAPER_SCENARIOS) * len(names))
+        bar = FlightBar(flight_count(scenarios or paper_scenarios(), names, not no_robust))
         try:
             results = run_paper(out_dir, names, video=not no_video, progress=bar.start, controller=None
                                 if scenarios else controller, scenarios=scenarios, formats=fmts, dpi=dpi,
-                                titles=titles, command=command_line())
+                                titles=titles, command=command_line(), robust=not no_robust)
         finally:
             bar.close()
     click.echo(format_terminal_tables(results))

@@ -22,6 +22,56 @@ from quadcbf.trajectories.waypoints import WaypointMission
 from quadcbf.vehicle import GRAVITY_M_S2
 
 DEFAULT_FILTERS = ("none", "c3bf")
+ROBUST_SUFFIX = ", robust auto"
+"""The report's extra row per scenario and filter: the same flight with ``[safety] robust = "auto"``."""
+
+
+def robust_variant(scenario: Scenario) -> Scenario:
+    """The scenario with the robust settings derived from its own imperfections (docs/safety.md)."""
+    return replace(scenario, safety=replace(scenario.safety, robust="auto"))
+
+
+def robust_filters(scenario: Scenario, filters: Sequence[str]) -> list[str]:
+    """The filters a scenario also flies with robust = "auto": every filter but none, where the file itself
+    leaves robust off (a file with robust settings already has its row)."""
+    return [f for f in filters if f != "none"] if scenario.safety.robust == "off" else []
+
+
+def robust_settings_text(robust: dict) -> str:
+    """The bounds robust = "auto" chose for one flight (the log's meta "robust"), with where each came from."""
+    sources = robust.get("sources", {})
+
+    def bound(key: str, label: str, unit: str) -> str:
+        live = {"position_error_m": "live_position_error", "velocity_error_m_s": "live_velocity_error"}.get(key)
+        if live and robust.get(live):
+            return f"{label} live (the estimator's 3 sigma, every tick)"
+        why = f" ({sources[key]})" if key in sources else ""
+        return f"{label} {robust[key]:.3g} {unit}{why}"
+
+    center, error = robust["gain_center"], robust["gain_error"]  # safety/robust.gain_bounds
+    lo, hi = (center - error, center + error) if error > 0 else (1.0, 1.0)
+    return "; ".join([bound("disturbance_accel_m_s2", "disturbance_accel", "m/s^2"),
+                      f"vertical {robust['disturbance_vertical_m_s2']:.3g} m/s^2",
+                      f"thrust gain in [{lo:.3g}, {hi:.3g}]",
+                      bound("position_error_m", "position_error", "m"),
+                      bound("velocity_error_m_s", "velocity_error", "m/s"),
+                      bound("latency_s", "latency", "s"), bound("obstacle_error_m", "obstacle_error", "m")])
+
+
+def robust_note(settings: dict[str, dict]) -> str:
+    """The report's note on the robust rows: per scenario, the margins robust = "auto" used."""
+    from quadcbf.safety.tilt import TILT_LIMIT_DEG
+
+    lines = "; ".join(f"{name}: {robust_settings_text(robust)}" for name, robust in settings.items())
+    return (f'The rows named ", robust auto" fly the same scenario with [safety] robust = "auto": every bound the '
+            f"file leaves out is derived from its own wind, plant, sensing and motor lag (docs/safety.md), the "
+            f"collision cone is speed-normalised, and the command (velocity level) or the attitude (rotor level) "
+            f"is kept within {TILT_LIMIT_DEG:g} deg of tilt. The margins used: {lines}.")
+
+
+def flight_count(scenarios: Sequence[Scenario], filters: Sequence[str], robust: bool = True) -> int:
+    """How many flights run_paper flies: every scenario x filter, and the robust rows."""
+    return sum(len(filters) + (len(robust_filters(sc, filters)) if robust else 0) for sc in scenarios)
 
 
 def edge_case_note(scenario: Scenario, metrics_by_filter: dict[str, dict]) -> str:
@@ -91,8 +141,12 @@ def run_paper(out_dir: str | Path, filters: Sequence[str] = DEFAULT_FILTERS, plo
               video: bool = True, progress: Callable[[str], None] | None = None,
               controller: str | None = None, scenarios: Sequence[str | Path | Scenario] | None = None,
               overrides: dict | None = None, formats: Sequence[str] = ("png",), dpi: int | None = None,
-              titles: str = "full", command: list[str] | None = None) -> list[dict]:
+              titles: str = "full", command: list[str] | None = None, robust: bool = True) -> list[dict]:
     """Fly every scenario with every filter; write results, tables, plots and report.html.
+
+    ``robust``: also fly each filter but none with robust = "auto" (robust_filters), as table rows named
+    "<filter>, robust auto" (their flight files are written, without plots or animation); the plain rows are
+    the seed's filter, unchanged.
 
     ``scenarios``: the paper's by default, or names, paths and Scenario objects (``paper_scenarios``). A
     filter named twice is flown once (the first mention keeps its place). ``controller``: a [controller]
@@ -112,7 +166,7 @@ def run_paper(out_dir: str | Path, filters: Sequence[str] = DEFAULT_FILTERS, plo
     flown_scenarios = paper_scenarios(scenarios, controller, overrides)
     prov = provenance(command)
     formats = tuple(dict.fromkeys(("png", *formats)))
-    flights, results, edge = [], [], {}
+    flights, results, edge, robust_settings = [], [], {}, {}
     for scenario in flown_scenarios:
         logs, dirs = [], []
         for name in filters:
@@ -134,7 +188,21 @@ def run_paper(out_dir: str | Path, filters: Sequence[str] = DEFAULT_FILTERS, plo
             drawn = plot_flights(logs, dirs, dpi or DPI, formats, titles)
             for record, paths in zip(flights[-len(logs):], drawn, strict=True):
                 record["plots"] = {k: str(v) for k, v in paths.items()}
+        for name in robust_filters(scenario, filters) if robust else ():
+            label = name + ROBUST_SUFFIX
+            if progress:
+                progress(f"{scenario.name} / {label}")
+            log = simulate(robust_variant(scenario), name)
+            log.meta["filter"] = label
+            folder = out / safe_folder_name(scenario.name) / safe_folder_name(f"{name}-robust-auto")
+            record = save_flight(log, folder, plots=False, video=False, provenance=prov)
+            results.append(record.pop("metrics"))
+            flights.append(record)
+            robust_settings[scenario.name] = log.meta["robust"]
+            write_json_atomic(out / "results.json", results_document(results, flown_scenarios, prov))
     notes = {"What was flown": flown_note(flown_scenarios, controller)}
+    if robust_settings:
+        notes["The robust rows and their margins"] = robust_note(robust_settings)
     edge_scenario = next((s for s in flown_scenarios if s.name == "edge_close_obstacle"), None)
     if edge_scenario is not None and edge and edge_scenario.obstacles:
         notes["The edge case: why the collision is unavoidable"] = edge_case_note(edge_scenario, edge)

@@ -34,10 +34,12 @@ def remove_files(out_dir: Path, names: Sequence[str]) -> None:
 
 
 def metrics_record(log: FlightLog, metrics: dict, provenance: dict | None = None) -> dict:
-    """What metrics.json holds: the metrics, the run's provenance and the scenario's parameters."""
+    """What metrics.json holds: the metrics, the bounds the robust settings used (the log's meta "robust"), the
+    run's provenance and the scenario's parameters."""
     from quadcbf.campaigns.provenance import provenance as current
 
-    return metrics | {"provenance": provenance if provenance is not None else current(),
+    return metrics | {"robust": log.meta.get("robust"),
+                      "provenance": provenance if provenance is not None else current(),
                       "parameters": log.meta.get("parameters")}
 
 
