@@ -4,7 +4,8 @@
 
 Writes ``my_field.toml`` (edit it: every key is in docs/scenarios.md), then flies it with every filter
 as ``quadcbf paper --scenarios my_field.toml --filters none,c3bf,distance,c3bf-rotor`` would, and prints
-Tables IV-VI. The same from the shell: ``quadcbf paper --scenarios my_field.toml --set duration=5``.
+Tables IV-VI (each filter but none also with robust = "auto", as the paper command does). The same from the
+shell: ``quadcbf paper --scenarios my_field.toml --set duration=5``.
 """
 
 from __future__ import annotations

@@ -69,7 +69,8 @@ def test_compare_on_your_field(tmp_path):
                       "--out", "field", cwd=tmp_path)
     assert "Table V" in out and "my_field" in out
     results = json.loads((tmp_path / "field" / "results.json").read_text())
-    assert [(m["scenario"], m["filter"]) for m in results["flights"]] == [("my_field", "none"), ("my_field", "c3bf")]
+    assert [(m["scenario"], m["filter"]) for m in results["flights"]] == [
+        ("my_field", "none"), ("my_field", "c3bf"), ("my_field", "c3bf, robust auto")]
     assert len(results["scenarios"]["my_field"]["obstacles"]) == 4
     assert (tmp_path / "field" / "my_field.toml").is_file()
 
