@@ -1,5 +1,6 @@
-"""The rotor-level filter's tilt barrier: one second-order CBF row that keeps the body z axis within
-TILT_LIMIT_DEG of the vertical, so the offset-point rows cannot bank the vehicle over.
+"""The robust filters' tilt bound, TILT_LIMIT_DEG, at both levels: the velocity filters' command box (tilt_box,
+its docstring) and the rotor filter's tilt barrier, one second-order CBF row that keeps the body z axis within
+the limit of the vertical, so the offset-point rows cannot bank the vehicle over (below).
 
 Why. The c3bf-rotor rows act on q = p + l R e3 (rows.py); with l = 5 cm the only fast way they have to move q
 sideways is an angular acceleration, and nothing in them limits the attitude that angular acceleration builds
