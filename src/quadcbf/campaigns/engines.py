@@ -1,11 +1,15 @@
-"""Where chunks fly: in this process, in a pool of local processes, or as Ray tasks.
+"""Where chunks fly: in this process, in a pool of local processes, or on Ray actors.
 
 Every engine runs ``chunk.run_chunk_timed(spec, flights)`` per chunk and hands back the ChunkResults as
 they finish (``run(chunks)`` is a generator), so the caller writes each part file as it arrives and never
-holds more than the chunks in flight. The spec is sent once per worker (pool initializer, ``ray.put``).
+holds more than the chunks in flight. The spec is sent once per worker (pool initializer, Ray actor
+constructor). Either pool keeps each worker IN_FLIGHT_PER_WORKER chunks ahead; Ray's actors load their
+kernels before the first chunk is sent, so the rate from the first chunk on is steady flying on every
+worker (a Ray worker's load, some seconds per process, would otherwise overlap the others' first chunks).
 
 Ctrl-C: ``drain()`` yields what is still coming and cancels what has not started; the pool lets its
-running chunks finish (a chunk is a second or two) unless ``abandon()`` is called (a second Ctrl-C).
+running chunks finish (a chunk is a second or two) unless ``abandon()`` is called (a second Ctrl-C); Ray
+yields what has finished and kills its actors.
 Worker processes ignore SIGINT themselves, so a terminal's Ctrl-C reaches only the coordinating process.
 
 Each worker flies its chunk with the batch kernel (``chunk.fly_many``: one compiled call, metrics without a
@@ -15,6 +19,7 @@ log) on one numba thread: the cores are shared out as processes, one per worker 
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
@@ -159,10 +164,21 @@ class LocalPool:
         self._pool = None
 
 
-def _ray_chunk(spec: CampaignSpec, flights: Sequence[Flight]) -> ChunkResult:
-    """The Ray task: a chunk flown in a Ray worker (one CPU: one numba thread)."""
-    numba.set_num_threads(1)
-    return run_chunk_timed(spec, flights)
+class _RayWorker:
+    """A Ray actor: one worker process (one CPU, one numba thread) holding the spec, its flight kernels
+    loaded in the constructor, so that no worker's one-off load falls among the chunks being flown."""
+
+    def __init__(self, spec: CampaignSpec) -> None:
+        numba.set_num_threads(1)
+        self.spec = spec
+        self.warmup_s = warm_up()
+
+    def ready(self) -> float:
+        """The seconds its warm-up took (the engine waits for every worker's before the first chunk)."""
+        return self.warmup_s
+
+    def fly(self, flights: Sequence[Flight]) -> ChunkResult:
+        return run_chunk_timed(self.spec, flights)
 
 
 def import_ray() -> Any:
@@ -175,8 +191,10 @@ def import_ray() -> Any:
 
 
 class RayEngine:
-    """Chunks as Ray tasks: on a running cluster (``address``, or "auto"), or on a Ray instance started here
-    with ``workers`` CPUs. A Ray session the caller already started (``ray.init``) is used as it is."""
+    """Chunks on Ray: one actor per CPU (``_RayWorker``) on a running cluster (``address``, or "auto"), or on a
+    Ray instance started here with ``workers`` CPUs. A Ray session the caller already started
+    (``ray.init``) is used as it is. Every actor has loaded its kernels before the first chunk is sent;
+    each is kept IN_FLIGHT_PER_WORKER chunks ahead, as the local pool's workers are."""
 
     name = "ray"
 
@@ -185,7 +203,8 @@ class RayEngine:
         self.workers = workers
         self._ray: Any = None
         self._started = False
-        self._running: set[Any] = set()
+        self._actors: list[Any] = []
+        self._running: dict[Any, int] = {}  # chunk's ObjectRef -> the actor flying it
 
     def __enter__(self) -> RayEngine:
         import logging
@@ -203,51 +222,70 @@ class RayEngine:
                                              f"{exc}") from exc
             self._started = True
         self.workers = max(1, int(ray.cluster_resources().get("CPU", self.workers)))
-        self._task = ray.remote(num_cpus=1, max_retries=0)(_ray_chunk)
-        self._spec_ref = ray.put(self.spec)
+        worker = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_RayWorker)
+        spec_ref = ray.put(self.spec)
+        self._actors = [worker.remote(spec_ref) for _ in range(self.workers)]
+        for ref in [actor.ready.remote() for actor in self._actors]:
+            self._get(ref)
         return self
 
     def __exit__(self, *exc: object) -> None:
         if self._running:
             self.abandon()
+        self._kill_actors()
         if self._started:
             self._ray.shutdown()
 
-    def _get(self, ref: Any) -> ChunkResult:
+    def _get(self, ref: Any) -> Any:
         try:
             return self._ray.get(ref)
         except self._ray.exceptions.RayError as exc:
             raise EngineError(f"a Ray task failed: {type(exc).__name__}: {exc}") from exc
 
+    def _submit(self, flights: Sequence[Flight]) -> None:
+        """The chunk to the actor with the fewest chunks in flight."""
+        load = [0] * len(self._actors)
+        for a in self._running.values():
+            load[a] += 1
+        a = load.index(min(load))
+        self._running[self._actors[a].fly.remote(list(flights))] = a
+
     def run(self, chunks: Iterable[Sequence[Flight]]) -> Iterator[ChunkResult]:
         todo = iter(chunks)
-        limit = IN_FLIGHT_PER_WORKER * self.workers
+        limit = IN_FLIGHT_PER_WORKER * len(self._actors)
         while True:
             while len(self._running) < limit:
                 flights = next(todo, None)
                 if flights is None:
                     break
-                self._running.add(self._task.remote(self._spec_ref, list(flights)))
+                self._submit(flights)
             if not self._running:
                 return
             ready, _ = self._ray.wait(list(self._running), num_returns=1)
             for ref in ready:
-                self._running.discard(ref)
+                del self._running[ref]
                 yield self._get(ref)
 
     def drain(self) -> Iterator[ChunkResult]:
-        """Yield what has already finished; cancel the rest (Ray cannot tell pending from running)."""
+        """Yield what has already finished; stop the rest (Ray cannot tell pending from running)."""
         if self._running:
             ready, _ = self._ray.wait(list(self._running), num_returns=len(self._running), timeout=0)
             for ref in ready:
-                self._running.discard(ref)
+                del self._running[ref]
                 yield self._get(ref)
         self.abandon()
 
     def abandon(self) -> None:
-        for ref in self._running:
-            self._ray.cancel(ref, force=True)
+        """Stop now: the actors are killed with the chunks they hold (an actor's queued chunk cannot be
+        cancelled alone)."""
         self._running.clear()
+        self._kill_actors()
+
+    def _kill_actors(self) -> None:
+        for actor in self._actors:
+            with contextlib.suppress(Exception):  # already dead, or the session is gone
+                self._ray.kill(actor)
+        self._actors = []
 
 
 def make_engine(kind: str, spec: CampaignSpec, workers: int | None = None, address: str | None = None):

@@ -37,7 +37,8 @@ class CampaignError(InputError):
 
 @dataclass
 class CampaignRun:
-    """What one run did. ``steady_s`` is the time since flying became steady (progress.py), the
+    """What one run did. ``steady_s`` is the time from when flying became steady (progress.py) to the
+    last chunk's arrival (the engine's shut-down, a Ray instance's some seconds, left out), the
     denominator of ``flights_per_s``; ``chunk_s`` and ``loop_s`` sum the chunks' worker time and the
     compiled flight loops in it, so (chunk_s - loop_s) / loop_s is the per-flight overhead."""
 
@@ -147,12 +148,13 @@ def _run_locked(spec: CampaignSpec, out_dir: Path, engine: str, workers: int | N
     stats = {"flown": 0, "errors": 0, "chunk_s": 0.0, "loop_s": 0.0, "steps": 0, "warmup_s": 0.0}
     interrupted = False
     steady_since: float | None = None
+    last_arrival = 0.0
     bar: Progress | None = None
 
     def keep(result: ChunkResult) -> None:
-        nonlocal steady_since
+        nonlocal steady_since, last_arrival
         writer.write(result.rows)
-        now = time.perf_counter()
+        now = last_arrival = time.perf_counter()
         steady_since = now - result.wall_s if steady_since is None else steady_since
         stats["flown"] += len(result.rows)
         stats["errors"] += sum(r["status"] != "ok" for r in result.rows)
@@ -197,7 +199,7 @@ def _run_locked(spec: CampaignSpec, out_dir: Path, engine: str, workers: int | N
     record.update({"status": "complete" if finished == spec.n_flights else "interrupted",
                    "flights_done": finished, "flights_file": merged.name if merged else None})
     results.write_record(out_dir, record)
-    steady = end - steady_since if steady_since is not None else 0.0
+    steady = last_arrival - steady_since if steady_since is not None else 0.0
     return CampaignRun(out_dir, spec.n_flights, len(done), stats["flown"], stats["errors"], interrupted, runner.name,
                        runner.workers, end - start, steady, stats["warmup_s"], stats["chunk_s"], stats["loop_s"],
                        stats["steps"])
