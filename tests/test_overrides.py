@@ -63,3 +63,14 @@ def test_overrides_of_a_shipped_scenario_are_validated_by_the_loader():
     assert parse_scenario(apply_overrides(data, {"safety.kappa": 2.0}), path).safety.kappa == 2.0
     with pytest.raises(ScenarioError, match=r"safety\.kappa: must be > 0"):
         parse_scenario(apply_overrides(data, {"safety.kappa": -1.0}), path)
+
+
+def test_plain_copy_is_deep_and_equal() -> None:
+    from quadcbf.scenarios.overrides import plain_copy
+
+    data = {"a": [1, 2.5, {"b": [True, None, "x"]}], "c": {"d": (1, [2])}}
+    out = plain_copy(data)
+    assert out == data
+    out["a"][2]["b"].append(0)
+    out["c"]["d"][1].append(3)
+    assert data == {"a": [1, 2.5, {"b": [True, None, "x"]}], "c": {"d": (1, [2])}}

@@ -552,3 +552,21 @@ def test_csv_vectorised_sample_equals_scalar_sample() -> None:
         assert one.position.shape == (3,) and isinstance(one.yaw_acceleration, float)
         for field in FIELDS:
             np.testing.assert_array_equal(np.asarray(getattr(one, field)), np.asarray(getattr(vec, field))[k])
+
+
+def test_minsnap_reference_table_is_the_sampled_table_bit_for_bit() -> None:
+    """The compiled table (MinimumSnap.reference_into) against the table copied from sample(), entry by entry
+    as bits, on random multi-segment trajectories and times before, inside and after them."""
+    from quadcbf.control.geometric import REF_WIDTH, reference_table
+
+    rng = np.random.default_rng(7)
+    for n in range(40):
+        wp = rng.uniform(-5.0, 5.0, (int(rng.integers(2, 7)), 3))
+        traj = MinimumSnap(wp, speed_m_s=float(rng.uniform(0.5, 3.0)), yaw_rad=float(rng.uniform(-3.0, 3.0)))
+        times = np.arange(int((traj.duration_s + 1.0) * 200)) / 200 - 0.5 * (n % 2)
+        ref = traj.sample(times)
+        expected = np.column_stack([ref.position, ref.velocity, ref.acceleration, ref.jerk, ref.snap, ref.yaw,
+                                    ref.yaw_rate, ref.yaw_acceleration])
+        table = reference_table(traj, times)
+        assert table.shape == (len(times), REF_WIDTH)
+        assert np.array_equal(table.view(np.int64), expected.view(np.int64))

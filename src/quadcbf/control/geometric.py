@@ -42,8 +42,19 @@ undefined); the fade bounds it and leaves every flight with |F_d| above 0.1 m g 
 
 def reference_table(trajectory, times_s: np.ndarray) -> np.ndarray:
     """Sample a trajectory at the control ticks into the flat (n, REF_WIDTH) table the loop reads."""
-    ref = trajectory.sample(np.asarray(times_s, dtype=float))
     table = np.empty((len(times_s), REF_WIDTH))
+    reference_table_into(trajectory, times_s, table)
+    return table
+
+
+def reference_table_into(trajectory, times_s: np.ndarray, table: np.ndarray) -> None:
+    """``reference_table`` written into ``table`` (n, REF_WIDTH): by the trajectory's own ``reference_into``
+    where it has one (minimum snap: one compiled pass), else from its ``sample``."""
+    into = getattr(trajectory, "reference_into", None)
+    if into is not None:
+        into(times_s, table)
+        return
+    ref = trajectory.sample(np.asarray(times_s, dtype=float))
     table[:, REF_POS:REF_POS + 3] = ref.position
     table[:, REF_VEL:REF_VEL + 3] = ref.velocity
     table[:, REF_ACC:REF_ACC + 3] = ref.acceleration
@@ -52,7 +63,6 @@ def reference_table(trajectory, times_s: np.ndarray) -> np.ndarray:
     table[:, REF_YAW] = ref.yaw
     table[:, REF_YAW_RATE] = ref.yaw_rate
     table[:, REF_YAW_ACC] = ref.yaw_acceleration
-    return table
 
 
 @njit(cache=True)

@@ -78,13 +78,25 @@ def _set(data: dict[str, Any], key: str, value: Any, source: Path | str | None) 
             raise AssertionError(node)
 
 
+def plain_copy(value: Any) -> Any:
+    """A deep copy of TOML-shaped data: dicts and lists copied level by level, numbers, strings and booleans
+    as they are (immutable), anything else by ``copy.deepcopy``; several times faster than deepcopy alone."""
+    if isinstance(value, dict):
+        return {k: plain_copy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [plain_copy(v) for v in value]
+    if value is None or isinstance(value, (str, int, float, bool)):
+        return value
+    return copy.deepcopy(value)
+
+
 def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any],
                     source: Path | str | None = None) -> dict[str, Any]:
     """A deep copy of ``data`` with every dotted key of ``overrides`` set, in the order given.
 
     ``source`` names where the overrides came from in errors (a campaign spec, ``--set``).
     """
-    out = copy.deepcopy(dict(data))
+    out = plain_copy(dict(data))
     for key, value in overrides.items():
         _set(out, key, value, source)
     return out

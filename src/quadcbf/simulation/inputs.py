@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from quadcbf.control.gains import ControllerGains
-from quadcbf.control.geometric import REF_WIDTH, reference_table
+from quadcbf.control.geometric import REF_WIDTH, reference_table_into
 from quadcbf.disturbances.dryden import turbulence_params, turbulence_reset, turbulence_state
 from quadcbf.disturbances.pushes import pack_pushes
 from quadcbf.dynamics.rigid_body import no_forcing, rk4_scratch
@@ -107,7 +107,7 @@ def _guidance(scenario: Scenario, times: np.ndarray, reference: np.ndarray) -> t
         params = GuidanceParams(GUIDE_WAYPOINTS, 1.0, mission.speed_m_s, mission.gain_1_s, mission.reach_radius_m,
                                 mission.yaw_rad)
         return params, GuidanceData(reference, *none_pieces, np.array(mission.waypoints_m, dtype=float))
-    reference[:] = reference_table(mission, times)
+    reference_table_into(mission, times, reference)
     if scenario.progress.mode == "path":
         if not hasattr(mission, "pieces"):
             raise ValueError(f"trajectory.progress = 'path' needs a trajectory the flight loop can sample at any "

@@ -126,8 +126,10 @@ def _check_arguments(scenario, filter_name, solver, safety_filter, backend) -> N
 
 def _check_inputs(scenario: Scenario, ref: np.ndarray, x0: np.ndarray) -> None:
     """Refuse what would fly into NaN from the first tick (scenarios built in code skip the loader's checks)."""
-    bad = ~np.all(np.isfinite(ref), axis=1)
-    if bad.any():
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = ref.sum()  # finite only if every entry is: the row-wise check then need not run
+    bad = None if np.isfinite(total) else ~np.all(np.isfinite(ref), axis=1)
+    if bad is not None and bad.any():
         k = int(np.argmax(bad))
         raise InputError(f"{_where(scenario)}: the trajectory gives a non-finite reference at t = "
                          f"{k / scenario.control_hz:.3f} s")

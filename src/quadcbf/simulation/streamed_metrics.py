@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from quadcbf.math3d import tilt_angle
-from quadcbf.safety.obstacles import PACKED_WIDTH, Obstacle, pack, unpack
+from quadcbf.safety.obstacles import COL_RADIUS, PACKED_WIDTH, Obstacle, pack, unpack
 from quadcbf.safety.rotor_clearance import envelope_radius, search_steps
 from quadcbf.simulation import flight_stats as fs
 from quadcbf.simulation.flight_stats import FlightStats
@@ -134,7 +134,7 @@ def _metrics(st: FlightStats, last_state: np.ndarray, last_reference: np.ndarray
     if m:
         lowest = per[fs.P_MIN_CLEAR]
         j = int(np.argmin(lowest))
-        obstacle_radius = unpack(st.packed)[j].radius_m
+        obstacle_radius = float(st.packed[j, COL_RADIUS])  # unpack(st.packed)[j].radius_m, for every shape
         collision_with = [int(i) for i in np.flatnonzero(lowest < 0.0)]
         metrics.update({
             "min_center_distance_m": float(per[fs.P_MIN_CENTER, j]),

@@ -36,3 +36,26 @@ def horner_derivatives(horner: np.ndarray, breaks: np.ndarray, times: np.ndarray
         if t < 0.0 or t > duration:
             out[i, 1:, :] = 0.0
     return out
+
+
+@njit(cache=True)
+def horner_table_into(coeffs: np.ndarray, breaks: np.ndarray, times: np.ndarray, held_from: int,
+                      out: np.ndarray) -> None:
+    """``horner_derivatives`` written straight into the columns 0..E-1 of a reference table ``out`` (n, >= E),
+    from the same coefficients laid out by power (segments, K, E): entry e = 3 q + axis. The same recurrence
+    per entry, so the same bits; columns from ``held_from`` on are zero outside [0, breaks[-1]]."""
+    n_segments, n_coeffs, n_entries = coeffs.shape
+    duration = breaks[-1]
+    for i in range(times.shape[0]):
+        t = times[i]
+        tc = min(max(t, 0.0), duration)
+        segment = min(max(np.searchsorted(breaks, tc, side="right") - 1, 0), n_segments - 1)
+        tau = tc - breaks[segment]
+        for e in range(n_entries):
+            out[i, e] = coeffs[segment, n_coeffs - 1, e]
+        for k in range(n_coeffs - 2, -1, -1):
+            for e in range(n_entries):
+                out[i, e] = out[i, e] * tau + coeffs[segment, k, e]
+        if t < 0.0 or t > duration:
+            for e in range(held_from, n_entries):
+                out[i, e] = 0.0

@@ -28,8 +28,18 @@ from math import factorial
 import numpy as np
 from scipy.linalg import solveh_banded
 
-from quadcbf.trajectories.base import REF_POS, REF_WIDTH, REF_YAW, Pieces, Reference, Trajectory
-from quadcbf.trajectories.horner import horner_derivatives
+from quadcbf.trajectories.base import (
+    REF_POS,
+    REF_VEL,
+    REF_WIDTH,
+    REF_YAW,
+    REF_YAW_ACC,
+    REF_YAW_RATE,
+    Pieces,
+    Reference,
+    Trajectory,
+)
+from quadcbf.trajectories.horner import horner_derivatives, horner_table_into
 
 DEGREE = 7
 N_COEFFS = DEGREE + 1
@@ -195,6 +205,7 @@ class MinimumSnap:
         for q in range(N_DERIVATIVES):
             shifted[:, q, :, : N_COEFFS - q] = self.coefficients[:, :, q:] * _DERIV_FACTOR[q, : N_COEFFS - q]
         self._horner = shifted
+        self._by_power: np.ndarray | None = None
         self._breaks: list[float] = self.breaks_s.tolist()
         for arr in (self.waypoints, self.durations_s, self.breaks_s, self.coefficients):
             arr.setflags(write=False)
@@ -249,6 +260,19 @@ class MinimumSnap:
             yaw_rate=zero,
             yaw_acceleration=zero.copy() if isinstance(zero, np.ndarray) else zero,
         )
+
+    def reference_into(self, t: np.ndarray, out: np.ndarray) -> None:
+        """``sample(t)`` as the rows of a reference table ``out`` (n, REF_WIDTH), written in place, the same
+        bits as ``control.geometric.reference_table`` copies from ``sample`` (one compiled pass)."""
+        if getattr(self, "_by_power", None) is None:  # (segment, power, entry): entries side by side per power
+            n = self.n_segments
+            self._by_power = np.ascontiguousarray(self._horner.reshape(n, 3 * N_DERIVATIVES, N_COEFFS)
+                                                  .transpose(0, 2, 1))
+        times = np.ascontiguousarray(t, dtype=float)
+        horner_table_into(self._by_power, self.breaks_s, times, REF_VEL, out)
+        out[:, REF_YAW] = self.yaw_rad
+        out[:, REF_YAW_RATE] = 0.0
+        out[:, REF_YAW_ACC] = 0.0
 
     def pieces(self) -> Pieces:
         """The reference as piecewise polynomials (base.Pieces) for sampling inside the compiled kernels."""
