@@ -144,6 +144,23 @@ def test_two_worker_processes_and_ray_give_the_same_rows(in_process, tmp_path):
     same_rows(results.read_flights(tmp_path / "ray"), reference)
 
 
+def test_a_local_ray_instance_flies_on_warm_actors_at_the_local_pools_priority():
+    """The engine starts its own Ray instance: one actor per CPU, each with its kernels loaded before any chunk
+    is sent, at niceness 0 (Ray's default, 15, would let any other process take the cores first)."""
+    ray = pytest.importorskip("ray")
+    from quadcbf.campaigns.engines import RayEngine
+
+    spec = parse_spec(SMALL)
+    with RayEngine(spec, 2) as engine:
+        assert engine.workers == 2 and len(engine._actors) == 2
+        niceness = ray.get([a.__ray_call__.remote(lambda self: os.nice(0)) for a in engine._actors])
+        loaded = ray.get([a.__ray_call__.remote(lambda self: self.warmup_s) for a in engine._actors])
+        rows = [row for result in engine.run([[spec.flight(0)], [spec.flight(1)]]) for row in result.rows]
+        warmups = [result.warmup_s for result in engine.run([[spec.flight(2)]])]
+    assert niceness == [0, 0] and all(s > 0 for s in loaded) and warmups == [0.0]
+    assert [r["flight"] for r in rows] in ([0, 1], [1, 0]) and not ray.is_initialized()
+
+
 def test_a_flight_that_fails_is_a_row_and_the_campaign_goes_on(tmp_path, monkeypatch):
     monkeypatch.setattr(limits, "MIN_CONTROL_HZ", 0.5)  # lets 1 Hz through validation: that flight diverges
     spec = parse_spec({"name": "errors", "seed": 1, "base": BASE,

@@ -39,6 +39,11 @@ IN_FLIGHT_PER_WORKER = 2
 """Chunks submitted ahead per worker: enough to keep it busy, few enough to stop quickly."""
 
 
+LOCAL_RAY_NICENESS = 0
+"""The niceness of a local Ray instance's workers: the local pool's (Ray's default, 15, lets every other
+process on the machine take the cores first; a cluster keeps its own setting)."""
+
+
 class EngineError(RunError):
     """An engine failed while flying (a worker process died, a Ray task failed): exit 1."""
 
@@ -213,9 +218,10 @@ class RayEngine:
         if not ray.is_initialized():
             if self.address is None:
                 warm_up()  # a local instance shares this machine's kernel cache: compile once, here
+            local = {"num_cpus": self.workers, "_system_config": {"worker_niceness": LOCAL_RAY_NICENESS}}
             try:
-                ray.init(address=self.address, num_cpus=None if self.address else self.workers,
-                         include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
+                ray.init(address=self.address, include_dashboard=False, log_to_driver=False,
+                         logging_level=logging.WARNING, **({} if self.address else local))
             except Exception as exc:  # ConnectionError, RuntimeError, ValueError, depending on the failure
                 where = f"--address {self.address}" if self.address else "a local instance"
                 raise EngineUnavailableError(f"cannot start or reach Ray ({where}): {type(exc).__name__}: "
