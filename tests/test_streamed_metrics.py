@@ -183,3 +183,21 @@ def test_every_flight_has_one_record_type():
                 prep = prepare(scenario, streamed=mode)
                 kinds.add(tuple(numba.typeof(r) for r in (prep.inputs, prep.work, prep.buffers, prep.stats)))
     assert len(kinds) == 1
+
+
+def test_packed_metric_rows_are_unpacks_metric_rows_bit_for_bit() -> None:
+    """The geometry rows built from the packed obstacles equal metric_rows(unpack(packed)) as bits, for every
+    shape, odd axes and yaws included."""
+    from quadcbf.safety.obstacles import pack, unpack
+    from quadcbf.simulation.stream_geometry import packed_metric_rows
+
+    rng = np.random.default_rng(3)
+    obstacles = []
+    for _ in range(60):
+        c, v = rng.uniform(-9.0, 9.0, 3), rng.uniform(-1.0, 1.0, 3)
+        obstacles += [sphere(c, rng.uniform(0.1, 2.0), v),
+                      cylinder(c, rng.uniform(0.1, 2.0), rng.choice([rng.uniform(0.1, 5.0), np.inf]),
+                               rng.normal(size=3) * 10.0 ** rng.uniform(-3, 3), v),
+                      box(c, rng.uniform(0.1, 3.0, 3), rng.uniform(-720.0, 720.0), v)]
+    packed = pack(obstacles)
+    assert np.array_equal(packed_metric_rows(packed).view(np.int64), metric_rows(unpack(packed)).view(np.int64))

@@ -68,6 +68,8 @@ def _integer_text(value: int) -> str:
 
 def _is_number(value: Any) -> bool:
     """A real number that is not a boolean: int, float and numpy's integer and float scalars."""
+    if type(value) is float or type(value) is int:  # the common case, without the ABC check
+        return True
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 

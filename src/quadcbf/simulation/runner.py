@@ -88,7 +88,9 @@ def state_problem(x: np.ndarray) -> str:
 
 
 def with_filter(scenario: Scenario, filter_name: str | None = None, solver: str | None = None) -> Scenario:
-    """The scenario with its [safety] filter and/or solver replaced."""
+    """The scenario with its [safety] filter and/or solver replaced (the scenario itself when neither is given)."""
+    if filter_name is None and solver is None:
+        return scenario
     safety = scenario.safety
     if filter_name is not None:
         safety = replace(safety, filter=filter_name)

@@ -18,7 +18,21 @@ import math
 import numpy as np
 from numba import njit
 
-from quadcbf.safety.obstacles import SHAPES, Obstacle
+from quadcbf.safety.obstacles import (
+    BOX,
+    COL_AXIS,
+    COL_CENTER,
+    COL_HALF_HEIGHT,
+    COL_HALF_SIZE,
+    COL_RADIUS,
+    COL_SHAPE,
+    COL_VELOCITY,
+    COL_YAW_COS,
+    COL_YAW_SIN,
+    CYLINDER,
+    SHAPES,
+    Obstacle,
+)
 from quadcbf.simulation.stream_sums import matmat3_column, matvec3
 
 GEO_SHAPE, GEO_CENTER, GEO_VELOCITY, GEO_RADIUS, GEO_AXIS, GEO_HALF_HEIGHT, GEO_ROTATION, GEO_HALF_SIZE = (
@@ -40,6 +54,32 @@ def metric_rows(obstacles: list[Obstacle]) -> np.ndarray:
         out[i, GEO_HALF_HEIGHT] = 0.5 * ob.height_m
         out[i, GEO_ROTATION:GEO_ROTATION + 9] = ob.rotation.reshape(9)
         out[i, GEO_HALF_SIZE:GEO_HALF_SIZE + 3] = ob.half_size_m
+    return out
+
+
+def packed_metric_rows(packed: np.ndarray) -> np.ndarray:
+    """``metric_rows(unpack(packed))`` without building the Obstacles: each value as ``unpack`` and the
+    Obstacle's own normalisation give it, by the same operations (a cylinder's axis scaled by its largest
+    entry, then by its norm; a box's yaw through atan2 and back), so the same bits (tests/test_streamed_metrics.py)."""
+    out = np.zeros((len(packed), GEO_WIDTH))
+    for i, row in enumerate(packed):
+        kind = int(row[COL_SHAPE])
+        out[i, GEO_SHAPE] = kind
+        out[i, GEO_CENTER:GEO_CENTER + 3] = row[COL_CENTER:COL_CENTER + 3]
+        out[i, GEO_VELOCITY:GEO_VELOCITY + 3] = row[COL_VELOCITY:COL_VELOCITY + 3]
+        out[i, GEO_RADIUS] = row[COL_RADIUS] if kind != BOX else 0.0
+        out[i, GEO_AXIS + 2] = 1.0
+        out[i, GEO_HALF_HEIGHT] = np.inf
+        yaw = math.radians(math.degrees(math.atan2(row[COL_YAW_SIN], row[COL_YAW_COS]))) if kind == BOX else 0.0
+        c, s = math.cos(yaw), math.sin(yaw)
+        out[i, GEO_ROTATION:GEO_ROTATION + 9] = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)  # Obstacle.rotation's
+        if kind == CYLINDER:
+            axis = np.array(row[COL_AXIS:COL_AXIS + 3], dtype=float)
+            axis = axis / np.max(np.abs(axis))
+            out[i, GEO_AXIS:GEO_AXIS + 3] = axis / np.linalg.norm(axis)
+            out[i, GEO_HALF_HEIGHT] = 0.5 * (2.0 * row[COL_HALF_HEIGHT])
+        elif kind == BOX:
+            out[i, GEO_HALF_SIZE:GEO_HALF_SIZE + 3] = 0.5 * (2.0 * row[COL_HALF_SIZE:COL_HALF_SIZE + 3])
     return out
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from quadcbf.math3d import tilt_angle
-from quadcbf.safety.obstacles import COL_RADIUS, PACKED_WIDTH, Obstacle, pack, unpack
+from quadcbf.safety.obstacles import COL_RADIUS, PACKED_WIDTH, Obstacle, pack
 from quadcbf.safety.rotor_clearance import envelope_radius, search_steps
 from quadcbf.simulation import flight_stats as fs
 from quadcbf.simulation.flight_stats import FlightStats
@@ -24,7 +24,7 @@ from quadcbf.simulation.metrics import (
     timing,
     violation_settings,
 )
-from quadcbf.simulation.stream_geometry import GEO_WIDTH, metric_rows
+from quadcbf.simulation.stream_geometry import GEO_WIDTH, packed_metric_rows
 from quadcbf.simulation.stream_sums import new_sums, pairwise_total
 from quadcbf.simulation.tick import FlightInputs
 
@@ -47,7 +47,7 @@ def flight_stats(inputs: FlightInputs, obstacles: tuple[Obstacle, ...], meta: di
     """The enabled record of a metrics-only flight: the settings ``flight_metrics`` would read from its log's
     meta and arrays (the true obstacles ``obstacles``, the filter's in ``inputs``)."""
     packed = pack(obstacles)
-    geometry = metric_rows(unpack(packed)) if len(packed) else _empty(GEO_WIDTH)
+    geometry = packed_metric_rows(packed) if len(packed) else _empty(GEO_WIDTH)
     positions = np.ascontiguousarray(np.asarray(meta["rotor_positions_m"], dtype=float).reshape(-1, 3))
     radius = float(meta["rotor_radius_m"])
     outer, inner = search_steps(radius)
