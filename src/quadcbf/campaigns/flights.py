@@ -35,6 +35,8 @@ class FlightInputs(NamedTuple):
 
 def draws(spec: CampaignSpec, field: int, replicate: int) -> dict[str, Any]:
     """The flight's [random] values: one draw per key, in the spec's order, from (seed, field, replicate)."""
+    if not spec.random:
+        return {}
     rng = draws_rng(spec.seed, field, replicate)
     return {key: dist.draw(rng) for key, dist in spec.random.items()}
 

@@ -137,8 +137,9 @@ def flight_records(scenario: Scenario, filtered: bool,
     obstacles = believed_obstacles(scenario)
     log = flight_buffers(1 if streamed else len(times), len(obstacles), filtered)
     table = log.reference
-    if streamed:
-        table = np.zeros((1 if isinstance(scenario.trajectory, WaypointMission) else len(times), REF_WIDTH))
+    if streamed:  # a trajectory's table is written whole by _guidance; a waypoint mission's one row is zeros
+        waypoints = isinstance(scenario.trajectory, WaypointMission)
+        table = np.zeros((1, REF_WIDTH)) if waypoints else np.empty((len(times), REF_WIDTH))
     guide, guide_data = _guidance(scenario, times, table)
     x0 = initial_vector(scenario)
     delay = delay_steps(scenario.sensing.latency_s, scenario.physics_hz)
