@@ -32,6 +32,12 @@ class VehicleArrays(NamedTuple):
     motor_time_constant_s: float
 
 
+def copy_arrays(arrays: VehicleArrays) -> VehicleArrays:
+    """A copy with its own arrays (equal entries, the same numba type): for a second record of one vehicle,
+    cheaper than ``Vehicle.arrays()`` again."""
+    return VehicleArrays(*(v.copy() if isinstance(v, np.ndarray) else v for v in arrays))
+
+
 def _frozen_array(values, shape: tuple[int, ...]) -> np.ndarray:
     arr = np.array(values, dtype=float).reshape(shape)
     arr.setflags(write=False)

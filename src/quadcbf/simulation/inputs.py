@@ -38,6 +38,7 @@ from quadcbf.simulation.log import CMD_WIDTH
 from quadcbf.simulation.robust_bounds import RobustBounds, resolve_bounds, vehicle_accel_bound
 from quadcbf.simulation.tick import FlightBuffers, FlightInputs, FlightWork
 from quadcbf.trajectories.waypoints import WaypointMission
+from quadcbf.vehicle import copy_arrays
 
 
 def filter_params(safety: SafetyConfig, vehicle_radius_m: float, gains: ControllerGains | None = None,
@@ -144,9 +145,11 @@ def flight_records(scenario: Scenario, filtered: bool,
     x0 = initial_vector(scenario)
     delay = delay_steps(scenario.sensing.latency_s, scenario.physics_hz)
     fp, bounds = scenario_filter_params(scenario)
+    vehicle, true = scenario.vehicle.arrays(), scenario.true_vehicle
     inputs = FlightInputs(
         x0=x0, dt_control_s=1.0 / scenario.control_hz, substeps=int(scenario.substeps),
-        vehicle=scenario.vehicle.arrays(), plant=scenario.true_vehicle.arrays(), gains=scenario.gains.record(),
+        vehicle=vehicle, plant=copy_arrays(vehicle) if true is scenario.vehicle else true.arrays(),
+        gains=scenario.gains.record(),
         guide=guide, guide_data=guide_data, obstacles=obstacles,
         detection_range_m=float(scenario.sensing.detection_range_m),
         filter=fp, live_position_error=bounds.live_position_error, live_velocity_error=bounds.live_velocity_error,

@@ -29,6 +29,7 @@ written).
 from __future__ import annotations
 
 import math
+from functools import cache
 
 import numpy as np
 
@@ -236,7 +237,7 @@ def violation_settings(meta: dict, level: str | None):
         return None
     from quadcbf.safety.config import FilterParams
     from quadcbf.safety.observer import observer_state
-    from quadcbf.vehicle import PRESETS, preset
+    from quadcbf.vehicle import PRESETS, copy_arrays
 
     fields = {k: (bool(v) if k in ("ground", "normalized_cone") else (int(v) if k == "kind" else float(v)))
               for k, v in settings.items() if k in FilterParams._fields}
@@ -244,7 +245,15 @@ def violation_settings(meta: dict, level: str | None):
     name = meta.get("vehicle")
     if level == "rotor" and name not in PRESETS:
         return None
-    return fp, preset(name if name in PRESETS else "iris").arrays()
+    return fp, copy_arrays(_preset_arrays(name if name in PRESETS else "iris"))
+
+
+@cache
+def _preset_arrays(name: str):
+    """A preset's VehicleArrays, made once per process (callers get a copy)."""
+    from quadcbf.vehicle import preset
+
+    return preset(name).arrays()
 
 
 def barrier_violations(log: FlightLog, level: str | None) -> dict:
