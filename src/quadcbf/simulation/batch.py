@@ -40,14 +40,17 @@ def _signature(value: object) -> object:
     numba maps the flags) and writability, tuples (the records) field by field, Python scalars by their
     class. At least as fine as ``numba.typeof`` (flights with equal signatures have equal types), at a
     fortieth of its cost per flight; anything else falls back to ``numba.typeof`` itself."""
+    cls = type(value)
+    if cls is float or cls is int or cls is bool:  # the records' scalars: the commonest leaves first
+        return cls
     if isinstance(value, np.ndarray):
         flags = value.flags
         layout = "C" if flags.c_contiguous else "F" if flags.f_contiguous else "A"
         return value.dtype, value.ndim, layout, flags.writeable, flags.aligned
     if isinstance(value, tuple):
-        return type(value), tuple(_signature(v) for v in value)
+        return cls, tuple([_signature(v) for v in value])
     if isinstance(value, (bool, int, float, np.generic)):
-        return type(value)
+        return cls
     return numba.typeof(value)
 
 

@@ -130,10 +130,12 @@ def flight_buffers(n_ticks: int, n_obstacles: int, filtered: bool) -> FlightBuff
                          np.zeros(n_ticks, dtype=np.int64), np.zeros((n_ticks, 3)))
 
 
-def flight_records(scenario: Scenario, filtered: bool,
-                   streamed: bool = False) -> tuple[FlightInputs, FlightWork, FlightBuffers]:
+def flight_records(scenario: Scenario, filtered: bool, streamed: bool = False,
+                   settings: tuple[FilterParams, RobustBounds] | None = None,
+                   ) -> tuple[FlightInputs, FlightWork, FlightBuffers]:
     """The three records of a flight (simulation/tick.py), its log buffers zeroed: one row per tick, or for a
-    ``streamed`` (metrics-only) flight one row reused every tick, the reference table then held apart."""
+    ``streamed`` (metrics-only) flight one row reused every tick, the reference table then held apart.
+    ``settings``: ``scenario_filter_params(scenario)``, if the caller has it."""
     times = control_times(scenario)
     obstacles = believed_obstacles(scenario)
     log = flight_buffers(1 if streamed else len(times), len(obstacles), filtered)
@@ -144,7 +146,7 @@ def flight_records(scenario: Scenario, filtered: bool,
     guide, guide_data = _guidance(scenario, times, table)
     x0 = initial_vector(scenario)
     delay = delay_steps(scenario.sensing.latency_s, scenario.physics_hz)
-    fp, bounds = scenario_filter_params(scenario)
+    fp, bounds = settings if settings is not None else scenario_filter_params(scenario)
     vehicle, true = scenario.vehicle.arrays(), scenario.true_vehicle
     inputs = FlightInputs(
         x0=x0, dt_control_s=1.0 / scenario.control_hz, substeps=int(scenario.substeps),

@@ -266,10 +266,13 @@ def prepare(scenario: Scenario, filter_name: str | None = None, solver: str | No
     if streamed and (not compiled or n_ticks < 2):
         return None
     with reraise_value_error(_where(scenario)):
-        inputs, work, buffers = flight_records(scenario, filtered=level is not None, streamed=streamed)
+        settings = scenario_filter_params(scenario)
+        inputs, work, buffers = flight_records(scenario, filtered=level is not None, streamed=streamed,
+                                               settings=settings)
     _check_inputs(scenario, inputs.guide_data.table if streamed else buffers.reference, inputs.x0)
     builtin_filter = safety_filter is None and level is not None
-    meta = flight_meta(scenario, label, level, builtin_filter, compiled, with_parameters=not streamed)
+    meta = flight_meta(scenario, label, level, builtin_filter, compiled, with_parameters=not streamed,
+                       settings=settings)
     meta.update({"backend": "embedded" if backend is None else backend_label(backend),
                  "contacts": bool(getattr(backend, "contacts", False))})
     stats = flight_stats(inputs, scenario.obstacles, meta, n_ticks) if streamed else log_mode_stats(inputs, n_ticks)
@@ -340,14 +343,15 @@ def finish(prep: PreparedFlight, diverged: int, loop_s: float, x_end: np.ndarray
 
 
 def flight_meta(scenario: Scenario, label: str, level: str | None, builtin_filter: bool, compiled: bool,
-                with_parameters: bool = True) -> dict:
+                with_parameters: bool = True, settings: tuple | None = None) -> dict:
     """The log's settings: what flew, with which filter, in which world (plain JSON values); ``parameters``:
     the scenario's (scenarios/parameters.py), for a report or a replay, left out (None) when
-    ``with_parameters`` is False: a metrics-only flight has no log to carry them."""
+    ``with_parameters`` is False: a metrics-only flight has no log to carry them. ``settings``: the
+    scenario's ``scenario_filter_params``, if the caller has them."""
     from quadcbf.scenarios.parameters import scenario_parameters
 
     world, sensing, plant = scenario.world, scenario.sensing, scenario.plant
-    fp, bounds = scenario_filter_params(scenario)
+    fp, bounds = settings if settings is not None else scenario_filter_params(scenario)
     arrays = ("estimate_bounds", "observer")  # live state of the flight, not settings
     filter_settings = {k: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v))
                        for k, v in fp._asdict().items() if k not in arrays} if builtin_filter else None
