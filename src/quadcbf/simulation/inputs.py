@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from quadcbf.control.gains import ControllerGains
-from quadcbf.control.geometric import REF_WIDTH, reference_table
+from quadcbf.control.geometric import REF_WIDTH, reference_table_into
 from quadcbf.disturbances.dryden import turbulence_params, turbulence_reset, turbulence_state
 from quadcbf.disturbances.pushes import pack_pushes
 from quadcbf.dynamics.rigid_body import no_forcing, rk4_scratch
@@ -38,6 +38,7 @@ from quadcbf.simulation.log import CMD_WIDTH
 from quadcbf.simulation.robust_bounds import RobustBounds, resolve_bounds, vehicle_accel_bound
 from quadcbf.simulation.tick import FlightBuffers, FlightInputs, FlightWork
 from quadcbf.trajectories.waypoints import WaypointMission
+from quadcbf.vehicle import copy_arrays
 
 
 def filter_params(safety: SafetyConfig, vehicle_radius_m: float, gains: ControllerGains | None = None,
@@ -107,7 +108,7 @@ def _guidance(scenario: Scenario, times: np.ndarray, reference: np.ndarray) -> t
         params = GuidanceParams(GUIDE_WAYPOINTS, 1.0, mission.speed_m_s, mission.gain_1_s, mission.reach_radius_m,
                                 mission.yaw_rad)
         return params, GuidanceData(reference, *none_pieces, np.array(mission.waypoints_m, dtype=float))
-    reference[:] = reference_table(mission, times)
+    reference_table_into(mission, times, reference)
     if scenario.progress.mode == "path":
         if not hasattr(mission, "pieces"):
             raise ValueError(f"trajectory.progress = 'path' needs a trajectory the flight loop can sample at any "
@@ -129,23 +130,28 @@ def flight_buffers(n_ticks: int, n_obstacles: int, filtered: bool) -> FlightBuff
                          np.zeros(n_ticks, dtype=np.int64), np.zeros((n_ticks, 3)))
 
 
-def flight_records(scenario: Scenario, filtered: bool,
-                   streamed: bool = False) -> tuple[FlightInputs, FlightWork, FlightBuffers]:
+def flight_records(scenario: Scenario, filtered: bool, streamed: bool = False,
+                   settings: tuple[FilterParams, RobustBounds] | None = None,
+                   ) -> tuple[FlightInputs, FlightWork, FlightBuffers]:
     """The three records of a flight (simulation/tick.py), its log buffers zeroed: one row per tick, or for a
-    ``streamed`` (metrics-only) flight one row reused every tick, the reference table then held apart."""
+    ``streamed`` (metrics-only) flight one row reused every tick, the reference table then held apart.
+    ``settings``: ``scenario_filter_params(scenario)``, if the caller has it."""
     times = control_times(scenario)
     obstacles = believed_obstacles(scenario)
     log = flight_buffers(1 if streamed else len(times), len(obstacles), filtered)
     table = log.reference
-    if streamed:
-        table = np.zeros((1 if isinstance(scenario.trajectory, WaypointMission) else len(times), REF_WIDTH))
+    if streamed:  # a trajectory's table is written whole by _guidance; a waypoint mission's one row is zeros
+        waypoints = isinstance(scenario.trajectory, WaypointMission)
+        table = np.zeros((1, REF_WIDTH)) if waypoints else np.empty((len(times), REF_WIDTH))
     guide, guide_data = _guidance(scenario, times, table)
     x0 = initial_vector(scenario)
     delay = delay_steps(scenario.sensing.latency_s, scenario.physics_hz)
-    fp, bounds = scenario_filter_params(scenario)
+    fp, bounds = settings if settings is not None else scenario_filter_params(scenario)
+    vehicle, true = scenario.vehicle.arrays(), scenario.true_vehicle
     inputs = FlightInputs(
         x0=x0, dt_control_s=1.0 / scenario.control_hz, substeps=int(scenario.substeps),
-        vehicle=scenario.vehicle.arrays(), plant=scenario.true_vehicle.arrays(), gains=scenario.gains.record(),
+        vehicle=vehicle, plant=copy_arrays(vehicle) if true is scenario.vehicle else true.arrays(),
+        gains=scenario.gains.record(),
         guide=guide, guide_data=guide_data, obstacles=obstacles,
         detection_range_m=float(scenario.sensing.detection_range_m),
         filter=fp, live_position_error=bounds.live_position_error, live_velocity_error=bounds.live_velocity_error,
