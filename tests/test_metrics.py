@@ -135,6 +135,26 @@ def test_inputs_the_loader_would_refuse_are_refused_by_simulate_too():
         simulate(scenario(duration_s=1e12), "none")
 
 
+class _NanAfter:
+    """A trajectory built in code that turns non-finite at ``t_bad_s`` (only ``sample``: no compiled table)."""
+
+    def __init__(self, trajectory: MinimumSnap, t_bad_s: float) -> None:
+        self.trajectory, self.t_bad_s, self.duration_s = trajectory, t_bad_s, trajectory.duration_s
+
+    def sample(self, t):
+        ref = self.trajectory.sample(t)
+        ref.position[np.asarray(t) >= self.t_bad_s] = np.nan
+        return ref
+
+
+def test_a_non_finite_reference_is_refused_with_its_first_time():
+    """The finite-sum shortcut of the reference check still finds the first bad tick (control ticks of 2 ms)."""
+    base = MinimumSnap([[0, 0, 1.0], [3.0, 0.0, 1.0]], speed_m_s=1.5)
+    with pytest.raises(ValueError, match=r"open: the trajectory gives a non-finite reference at t = 1\.000 s"):
+        simulate(scenario(trajectory=_NanAfter(base, 1.0)), "none")
+    assert flight_metrics(simulate(scenario(trajectory=_NanAfter(base, 1e9)), "none"))["collision"]
+
+
 def test_the_default_filter_of_a_scenario_built_in_code_is_c3bf():
     log = simulate(scenario())
     assert log.meta["filter"] == "c3bf" and flight_metrics(log)["collision"] is False

@@ -130,11 +130,12 @@ def _check_inputs(scenario: Scenario, ref: np.ndarray, x0: np.ndarray) -> None:
     """Refuse what would fly into NaN from the first tick (scenarios built in code skip the loader's checks)."""
     with np.errstate(over="ignore", invalid="ignore"):
         total = ref.sum()  # finite only if every entry is: the row-wise check then need not run
-    bad = None if np.isfinite(total) else ~np.all(np.isfinite(ref), axis=1)
-    if bad is not None and bad.any():
-        k = int(np.argmax(bad))
-        raise InputError(f"{_where(scenario)}: the trajectory gives a non-finite reference at t = "
-                         f"{k / scenario.control_hz:.3f} s")
+    if not np.isfinite(total):
+        bad = ~np.all(np.isfinite(ref), axis=1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise InputError(f"{_where(scenario)}: the trajectory gives a non-finite reference at t = "
+                             f"{k / scenario.control_hz:.3f} s")
     if not state_is_sane(x0):
         raise InputError(f"{_where(scenario)}: the initial state is out of range ({state_problem(x0)})")
 

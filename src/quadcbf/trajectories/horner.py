@@ -1,4 +1,4 @@
-"""Piecewise-polynomial derivatives at many times, compiled: the array path of ``MinimumSnap.derivatives``.
+"""Piecewise-polynomial derivatives at many times, compiled: ``MinimumSnap``'s array path and reference table.
 
 A flight's reference table samples the trajectory at every control tick (10,000 for a 20 s flight); in
 numpy that is seven broadcast multiply-adds over an (n, 5, 3) array and its temporaries, about a
@@ -14,36 +14,12 @@ from numba import njit
 
 
 @njit(cache=True)
-def horner_derivatives(horner: np.ndarray, breaks: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """(n, D, 3) derivatives at ``times`` from the shifted coefficients ``horner`` (segments, D, 3, K):
-    times clamped to [0, breaks[-1]], and held at rest outside it (derivatives 1.. zero)."""
-    n_segments, n_derivatives, n_axes, n_coeffs = horner.shape
-    duration = breaks[-1]
-    out = np.empty((times.shape[0], n_derivatives, n_axes))
-    for i in range(times.shape[0]):
-        t = times[i]
-        tc = min(max(t, 0.0), duration)
-        segment = min(max(np.searchsorted(breaks, tc, side="right") - 1, 0), n_segments - 1)
-        tau = tc - breaks[segment]
-        row = out[i]
-        for q in range(n_derivatives):
-            for a in range(n_axes):
-                row[q, a] = horner[segment, q, a, n_coeffs - 1]
-        for k in range(n_coeffs - 2, -1, -1):  # the entries' recurrences side by side: independent, pipelined
-            for q in range(n_derivatives):
-                for a in range(n_axes):
-                    row[q, a] = row[q, a] * tau + horner[segment, q, a, k]
-        if t < 0.0 or t > duration:
-            out[i, 1:, :] = 0.0
-    return out
-
-
-@njit(cache=True)
 def horner_table_into(coeffs: np.ndarray, breaks: np.ndarray, times: np.ndarray, held_from: int,
                       out: np.ndarray) -> None:
-    """``horner_derivatives`` written straight into the columns 0..E-1 of a reference table ``out`` (n, >= E),
-    from the same coefficients laid out by power (segments, K, E): entry e = 3 q + axis. The same recurrence
-    per entry, so the same bits; columns from ``held_from`` on are zero outside [0, breaks[-1]]."""
+    """Entries 0..E-1 of the piecewise polynomials ``coeffs`` (segments, K powers, E entries) at ``times``,
+    written into the columns 0..E-1 of ``out`` (n, >= E): times clamped to [0, breaks[-1]], and columns from
+    ``held_from`` on zero outside it (a trajectory's derivatives, held at rest). MinimumSnap lays its
+    derivatives 0..4 out as entry e = 3 q + axis: the rows of a reference table, or (n, 5, 3) reshaped."""
     n_segments, n_coeffs, n_entries = coeffs.shape
     duration = breaks[-1]
     for i in range(times.shape[0]):

@@ -39,7 +39,7 @@ from quadcbf.trajectories.base import (
     Reference,
     Trajectory,
 )
-from quadcbf.trajectories.horner import horner_derivatives, horner_table_into
+from quadcbf.trajectories.horner import horner_table_into
 
 DEGREE = 7
 N_COEFFS = DEGREE + 1
@@ -205,7 +205,9 @@ class MinimumSnap:
         for q in range(N_DERIVATIVES):
             shifted[:, q, :, : N_COEFFS - q] = self.coefficients[:, :, q:] * _DERIV_FACTOR[q, : N_COEFFS - q]
         self._horner = shifted
-        self._by_power: np.ndarray | None = None
+        # The same, entries side by side per power (segment, power, entry 3 q + axis): the compiled sampler's.
+        self._by_power = np.ascontiguousarray(shifted.reshape(T.shape[0], 3 * N_DERIVATIVES, N_COEFFS)
+                                              .transpose(0, 2, 1))
         self._breaks: list[float] = self.breaks_s.tolist()
         for arr in (self.waypoints, self.durations_s, self.breaks_s, self.coefficients):
             arr.setflags(write=False)
@@ -226,7 +228,9 @@ class MinimumSnap:
         ts = np.asarray(t, dtype=float)
         if ts.ndim != 1:
             raise ValueError(f"t must be a scalar or 1-D array, got shape {ts.shape}")
-        return horner_derivatives(self._horner, self.breaks_s, np.ascontiguousarray(ts))
+        out = np.empty((ts.shape[0], 3 * N_DERIVATIVES))
+        horner_table_into(self._by_power, self.breaks_s, np.ascontiguousarray(ts), 3, out)  # 3: derivatives 1..
+        return out.reshape(ts.shape[0], N_DERIVATIVES, 3)
 
     def _derivatives_scalar(self, t: float) -> np.ndarray:
         """Same arithmetic as the array path (bit-identical results), without the array overhead."""
@@ -264,10 +268,6 @@ class MinimumSnap:
     def reference_into(self, t: np.ndarray, out: np.ndarray) -> None:
         """``sample(t)`` as the rows of a reference table ``out`` (n, REF_WIDTH), written in place, the same
         bits as ``control.geometric.reference_table`` copies from ``sample`` (one compiled pass)."""
-        if getattr(self, "_by_power", None) is None:  # (segment, power, entry): entries side by side per power
-            n = self.n_segments
-            self._by_power = np.ascontiguousarray(self._horner.reshape(n, 3 * N_DERIVATIVES, N_COEFFS)
-                                                  .transpose(0, 2, 1))
         times = np.ascontiguousarray(t, dtype=float)
         horner_table_into(self._by_power, self.breaks_s, times, REF_VEL, out)
         out[:, REF_YAW] = self.yaw_rad
