@@ -24,6 +24,9 @@ from quadcbf.bench.tick_kernels import (
 )
 from quadcbf.bench.timing import summarize
 from quadcbf.control.geometric import REF_ACC
+from quadcbf.dynamics.rigid_body import rk4_scratch
+from quadcbf.dynamics.state import STATE_SIZE
+from quadcbf.safety.qp import qp_workspace
 from quadcbf.safety.rows import velocity_rows
 from quadcbf.simulation.clock import cycles_per_second
 from quadcbf.simulation.log import CMD_ROTOR_SPEEDS, CMD_V_CMD, CMD_V_NOM
@@ -70,11 +73,15 @@ def tick_breakdown(flight_s: float, calls: int, repeats: int) -> dict:
     substeps, dt = inp.substeps, inp.dt_control_s / inp.substeps
     gust, x_hat, force, torque = np.zeros(3), np.zeros(22), np.zeros(3), np.zeros(3)
     logs = (np.zeros((256, 22)), np.zeros((256, 22)), np.zeros((256, cmds.shape[1])), np.zeros((256, 3)))
+    rk4 = (np.zeros(STATE_SIZE), rk4_scratch(), np.zeros(4))
+    rows = velocity_rows(estimates[0], 0.0, refs[0, REF_ACC:REF_ACC + 3], inp.obstacles, fp, kv_over_m)
+    qp = (np.zeros(3), *qp_workspace(Gs.shape[1], 3))
     timers = {
-        "dynamics": (lambda n: dynamics_cycles(states, rotor, dt, inp.plant, work.forcing, n), substeps),
-        "controller": (lambda n: controller_cycles(estimates, refs, v_cmd, inp.gains, inp.vehicle, n), 1.0),
-        "rows": (lambda n: rows_cycles(estimates, refs, inp.obstacles, fp, kv_over_m, n), 1.0),
-        "qp": (lambda n: qp_cycles(v_nom, Gs, bs, lo, hi, fp.slack_weight, n), 1.0),
+        "dynamics": (lambda n: dynamics_cycles(states, rotor, dt, inp.plant, work.forcing, *rk4, n), substeps),
+        "controller": (lambda n: controller_cycles(estimates, refs, v_cmd, inp.gains, inp.vehicle, np.zeros(4),
+                                                   np.zeros(4), n), 1.0),
+        "rows": (lambda n: rows_cycles(estimates, refs, inp.obstacles, fp, kv_over_m, *rows, n), 1.0),
+        "qp": (lambda n: qp_cycles(v_nom, Gs, bs, lo, hi, fp.slack_weight, *qp, n), 1.0),
         "estimator_disturbances": (lambda n: world_cycles(
             states, work.estimator[0], inp.estimator, work.turbulence, inp.turbulence, inp.wind_seed,
             inp.wind_mean_world, inp.ground_z_m, inp.pushes, dt, gust, x_hat, force, torque, work.delay,

@@ -21,6 +21,7 @@ from quadcbf.control.geometric import REF_ACC, control_step_into
 from quadcbf.dynamics.rigid_body import rk4_step_into
 from quadcbf.safety.config import KIND_C3BF_ROTOR, KIND_NONE
 from quadcbf.safety.kernel import rotor_filter_into, velocity_filter_into
+from quadcbf.simulation.borrow import borrow
 from quadcbf.simulation.clock import cycles
 from quadcbf.simulation.flight_stats import accumulate, finish, stats_start
 from quadcbf.simulation.tick import finish_command, sense_and_guide_into, step_forcing
@@ -63,7 +64,9 @@ def fly(inp, work, log, stats):
     accumulate in ``stats`` (closed by flight_stats.finish when the flight ends without diverging).
     """
     start = cycles()
-    x = inp.x0.copy()
+    x_owned = inp.x0.copy()  # the one array the loop returns: its own, not borrowed
+    x = borrow(x_owned)
+    inp, work, log, stats = borrow(inp), borrow(work), borrow(log), borrow(stats)
     fp = inp.filter
     dt_phys = inp.dt_control_s / inp.substeps
     kv_over_m = inp.gains.k_velocity / inp.vehicle.mass_kg
@@ -109,10 +112,10 @@ def fly(inp, work, log, stats):
                                work.delay, log.wind[r], k, j)
             rk4_step_into(x, cmd, dt_phys, inp.plant, work.forcing, work.rk4, work.rotor_target)
         if not state_is_sane(x):
-            return k, cycles() - start, x
+            return k, cycles() - start, x_owned
     if streamed:
         finish(stats)
-    return -1, cycles() - start, x
+    return -1, cycles() - start, x_owned
 
 
 @njit(parallel=True, cache=True)
