@@ -75,7 +75,7 @@ def tick_breakdown(flight_s: float, calls: int, repeats: int) -> dict:
     logs = (np.zeros((256, 22)), np.zeros((256, 22)), np.zeros((256, cmds.shape[1])), np.zeros((256, 3)))
     rk4 = (np.zeros(STATE_SIZE), rk4_scratch(), np.zeros(4))
     rows = velocity_rows(estimates[0], 0.0, refs[0, REF_ACC:REF_ACC + 3], inp.obstacles, fp, kv_over_m)
-    qp = (np.zeros(3), *qp_workspace(Gs.shape[1], 3))
+    qp = (np.zeros(3), qp_workspace(Gs.shape[1], 3))
     timers = {
         "dynamics": (lambda n: dynamics_cycles(states, rotor, dt, inp.plant, work.forcing, *rk4, n), substeps),
         "controller": (lambda n: controller_cycles(estimates, refs, v_cmd, inp.gains, inp.vehicle, np.zeros(4),

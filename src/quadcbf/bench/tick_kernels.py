@@ -65,15 +65,15 @@ def rows_cycles(estimates, refs, obstacles, fp, kv_over_m, G, b, h, inside, n):
 
 
 @njit(cache=True)
-def qp_cycles(v_noms, Gs, bs, lo, hi, slack_weight, u, floats, flags, indices, n):
-    """n QP solves on rows built beforehand (Gs (K, r, 3), bs (K, r)) into u, on qp.qp_workspace's arrays."""
-    v_noms, Gs, bs, lo, hi, u = borrow(v_noms), borrow(Gs), borrow(bs), borrow(lo), borrow(hi), borrow(u)
-    floats, flags, indices = borrow(floats), borrow(flags), borrow(indices)
+def qp_cycles(v_noms, Gs, bs, lo, hi, slack_weight, u, work, n):
+    """n QP solves on rows built beforehand (Gs (K, r, 3), bs (K, r)) into u, on a qp.qp_workspace."""
+    v_noms, Gs, bs, lo, hi, u, work = borrow(v_noms), borrow(Gs), borrow(bs), borrow(lo), borrow(hi), borrow(u), \
+        borrow(work)
     acc = 0.0
     start = cycles()
     for i in range(n):
         k = i % v_noms.shape[0]
-        _, slack = solve_projection_qp_into(v_noms[k], Gs[k], bs[k], lo, hi, slack_weight, u, floats, flags, indices)
+        _, slack = solve_projection_qp_into(v_noms[k], Gs[k], bs[k], lo, hi, slack_weight, u, work)
         acc += u[0] + slack
     return cycles() - start, acc
 

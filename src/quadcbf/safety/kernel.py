@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadcbf.math3d import cross3, norm3
+from quadcbf.math3d import cross3, dot3, norm3
 from quadcbf.safety.box import face_bias, hides_target
 from quadcbf.safety.config import KIND_DISTANCE, FilterParams  # noqa: F401  (FilterParams re-exported)
 from quadcbf.safety.observer import observe, remember_command
@@ -84,7 +84,7 @@ def tie_break_direction(p_rel, P, obstacle):
     if n < 1e-9:
         return right
     d = d / n
-    s = d @ right
+    s = dot3(d, right)
     # Sign: to the right, unless the bias is almost vertical (an axis nearly along "right", e.g. a
     # horizontal cylinder across the path), where s is rounding noise: then upwards. A sign taken
     # from noise would flip between ticks and the vehicle would never leave the stall.
@@ -130,11 +130,21 @@ def blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, stalled):
     return best
 
 
+@njit(cache=True, inline="always")
+def row_dot(G, k, w):
+    """G[k] @ w as a loop, in the same order and to the same bits as numba's @ on these short rows (a BLAS call,
+    with its overhead, per row)."""
+    total = 0.0
+    for j in range(w.shape[0]):
+        total += G[k, j] * w[j]
+    return total
+
+
 @njit(cache=True)
 def row_active(G, b, u, i, geometric):
     """Whether row i is active at u in any block of rows (rows.row_count: every geometric-th row)."""
     for k in range(i, G.shape[0], geometric):  # noqa: SIM110  (a loop: numba compiles no generator for any())
-        if G[k] @ u >= b[k] - 1e-6:
+        if row_dot(G, k, u) >= b[k] - 1e-6:
             return True
     return False
 
@@ -165,16 +175,16 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, fp):
     speed = min(TIE_BREAK_GAIN * norm3(w_nom), TIE_BREAK_MAX_M_S)
     if obstacles[best][COL_SHAPE] == BOX:
         d = face_bias(q, t, p_rel, P, obstacles[best], fp.safe_extra_m, right_of(p_rel))
-        return w_nom + max(speed - w_nom @ d, 0.0) * d, True
+        return w_nom + max(speed - dot3(w_nom, d), 0.0) * d, True
     direction = tie_break_direction(p_rel, P, obstacles[best])
-    if direction @ u < -TIE_BREAK_SIDE_MIN_M_S:  # the blocked command already slides the other way: follow it
+    if dot3(direction, u) < -TIE_BREAK_SIDE_MIN_M_S:  # the blocked command already slides the other way: follow it
         direction = -direction
     if (on_ground or p_rel[2] > 0.0) and lies_across(obstacles[best], w_nom):  # pinned, or below its nearest point
         # Along the axis the nominal's own pull back to the path grows with the offset, so an added bias
         # would meet it half way under the cylinder and hold the vehicle there (measured: stalled at 0.85 m
         # of a 1 m half-length): raise the nominal's axial component to at least the bias speed instead.
         d = along_to_an_end(q, t, p_rel, obstacles[best])
-        return w_nom + max(speed - w_nom @ d, 0.0) * d, True
+        return w_nom + max(speed - dot3(w_nom, d), 0.0) * d, True
     if on_ground and direction[2] < 0.0:
         direction = off_the_ground(direction, p_rel)
     return w_nom + speed * direction, True
@@ -207,7 +217,7 @@ def lies_across(obstacle, w_nom):
     perpendicular to it). One lying along the way is passed by its side, like a sphere."""
     n = obstacle[COL_AXIS:COL_AXIS + 3]
     return (obstacle[COL_SHAPE] == CYLINDER and abs(n[2]) <= 0.5
-            and abs(n @ w_nom) <= np.sqrt(0.5) * norm3(w_nom))
+            and abs(dot3(n, w_nom)) <= np.sqrt(0.5) * norm3(w_nom))
 
 
 @njit(cache=True)
@@ -218,10 +228,10 @@ def along_to_an_end(q, t, p_rel, obstacle):
     left the vehicle stalled under such cylinders): the unit axis, signed towards the vehicle's side of the
     middle (or to its right in the middle)."""
     n = obstacle[COL_AXIS:COL_AXIS + 3]
-    axial = (q - obstacle[COL_CENTER:COL_CENTER + 3] - t * obstacle[COL_VELOCITY:COL_VELOCITY + 3]) @ n
+    axial = dot3(q - obstacle[COL_CENTER:COL_CENTER + 3] - t * obstacle[COL_VELOCITY:COL_VELOCITY + 3], n)
     sign = np.sign(axial)
     if abs(axial) < TIE_BREAK_END_MIDDLE_M:
-        sign = 1.0 if n @ right_of(p_rel) >= 0.0 else -1.0
+        sign = 1.0 if dot3(n, right_of(p_rel)) >= 0.0 else -1.0
     return sign * n
 
 
@@ -246,7 +256,7 @@ def mark_outcome(G, b, w, w_nom, inside, status, tie, active_out, flags_out):
     for i in range(active_out.shape[0]):
         active_out[i] = False
         for k in range(i, G.shape[0], geometric):  # its row in every block (rows.row_count)
-            active_out[i] = active_out[i] or G[k] @ w >= b[k] - ACTIVE_TOL
+            active_out[i] = active_out[i] or row_dot(G, k, w) >= b[k] - ACTIVE_TOL
     changed = False
     for j in range(w.shape[0]):
         changed = changed or abs(w[j] - w_nom[j]) > CHANGED_TOL
@@ -326,11 +336,10 @@ def velocity_filter_into(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_ou
     speed_box(x, a_d, fp, kv_over_m, lo, hi)  # this tick's (the tilt box moves with the velocity)
     for i in range(h_out.shape[0]):  # not h_out[:] = ...: numba's slice assignment allocates a copy
         h_out[i] = h[i]
-    floats, flags, indices = work.qp_floats, work.qp_flags, work.qp_indices
-    status, slack = solve_projection_qp_into(v_nom, G, b, lo, hi, fp.slack_weight, u, floats, flags, indices)
+    status, slack = solve_projection_qp_into(v_nom, G, b, lo, hi, fp.slack_weight, u, work.qp)
     biased, tie = tie_break_nominal(x, t, v_nom, G, u, b, obstacles, fp)
     if tie:
-        status, slack = solve_projection_qp_into(biased, G, b, lo, hi, fp.slack_weight, u, floats, flags, indices)
+        status, slack = solve_projection_qp_into(biased, G, b, lo, hi, fp.slack_weight, u, work.qp)
     mark_outcome(G, b, u, v_nom, inside, status, tie, active_out, flags_out)
     remember_command(fp, x[3:6], u, a_d, kv_over_m)
     return u, slack
@@ -363,7 +372,7 @@ def rotor_filter_into(x, t, thrusts_nom, obstacles, known, fp, veh, h_out, activ
         tilt_row_into(x, veh, work.G, work.b, n)
         rows = n + 1
     status, slack = solve_projection_qp_into(thrusts_nom, work.G[:rows], work.b[:rows], work.lo, work.hi,
-                                             fp.slack_weight, f, work.qp_floats, work.qp_flags, work.qp_indices)
+                                             fp.slack_weight, f, work.qp)
     mark_outcome(G, b, f, thrusts_nom, inside, status, False, active_out, flags_out)
     return f, slack
 

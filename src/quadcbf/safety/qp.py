@@ -11,6 +11,8 @@ feasible x_nom is returned untouched (after one exact check, no workspace). See 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -252,25 +254,38 @@ def solve_projection_qp(x_nom, G, b, lo, hi, slack_weight):
     """
     n, m = x_nom.shape[0], G.shape[0]
     out = np.empty(n)
-    ws, use, act = qp_workspace(m, n)
-    status, slack = solve_projection_qp_into(x_nom, G, b, lo, hi, slack_weight, out, ws, use, act)
+    status, slack = solve_projection_qp_into(x_nom, G, b, lo, hi, slack_weight, out, qp_workspace(m, n))
     return out, status, slack
+
+
+class QPWork(NamedTuple):
+    """The workspace of solve_projection_qp_into for up to m rows on n variables (nv = n + 1 columns, the
+    relaxed problem's slack included; r = m + 2 n + 1 rows: G's, the box's, and s' >= 0), each array
+    shaped once so that a solve takes views of them without reshaping."""
+
+    A: np.ndarray  # (r, nv) unit rows
+    b_unit: np.ndarray  # (r,) their right-hand sides
+    Q: np.ndarray  # (nv, nv) the active normals' orthonormal basis
+    R: np.ndarray  # (nv, nv) and its triangular factor
+    vectors: np.ndarray  # (6, nv): x0, x, u, d, r, z
+    use: np.ndarray  # (r,) bool: rows that take part
+    active: np.ndarray  # (nv,) int64: the active set
 
 
 @njit(cache=True)
 def qp_workspace(m, n):
-    """(floats, flags, indices): the workspace of solve_projection_qp_into for m rows on n variables, allocated
-    once per flight by the flight loop (allocation dominates the cost of these tiny problems)."""
+    """A QPWork for m rows on n variables, allocated once per flight by the flight loop (allocation dominates
+    the cost of these tiny problems)."""
     nvm = n + 1
     nrm_ = m + 2 * n + 1
-    return (np.empty(nrm_ * nvm + nrm_ + 2 * nvm * nvm + 6 * nvm), np.empty(nrm_, dtype=np.bool_),
-            np.empty(nvm, dtype=np.int64))
+    return QPWork(np.empty((nrm_, nvm)), np.empty(nrm_), np.empty((nvm, nvm)), np.empty((nvm, nvm)),
+                  np.empty((6, nvm)), np.empty(nrm_, dtype=np.bool_), np.empty(nvm, dtype=np.int64))
 
 
 @njit(cache=True)
-def solve_projection_qp_into(x_nom, G, b, lo, hi, slack_weight, out, ws, use, act):
-    """solve_projection_qp with its result written into ``out`` (n,) and the workspace of ``qp_workspace``
-    (for at least these m rows, on these n variables); returns (status, slack)."""
+def solve_projection_qp_into(x_nom, G, b, lo, hi, slack_weight, out, work):
+    """solve_projection_qp with its result written into ``out`` (n,) and the workspace ``work`` (a QPWork from
+    qp_workspace, for at least these m rows, on these n variables); returns (status, slack)."""
     n = x_nom.shape[0]
     m = G.shape[0]
     if b.shape[0] != m or lo.shape[0] != n or hi.shape[0] != n or (m > 0 and G.shape[1] != n):
@@ -283,17 +298,9 @@ def solve_projection_qp_into(x_nom, G, b, lo, hi, slack_weight, out, ws, use, ac
         return STATUS_SOLVED, 0.0
     nvm = n + 1
     nrm_ = m + 2 * n + 1
-    if ws.shape[0] < nrm_ * nvm + nrm_ + 2 * nvm * nvm + 6 * nvm or use.shape[0] < nrm_ or act.shape[0] != nvm:
+    if work.A.shape[0] < nrm_ or work.A.shape[1] != nvm or work.Q.shape[0] != nvm:
         raise ValueError("solve_projection_qp_into: the workspace is smaller than qp_workspace(m, n)'s")
-    A = ws[: nrm_ * nvm].reshape((nrm_, nvm))
-    o = nrm_ * nvm
-    bb = ws[o : o + nrm_]
-    o += nrm_
-    Q = ws[o : o + nvm * nvm].reshape((nvm, nvm))
-    o += nvm * nvm
-    R = ws[o : o + nvm * nvm].reshape((nvm, nvm))
-    o += nvm * nvm
-    vec = ws[o : o + 6 * nvm].reshape((6, nvm))  # x0, x, u, d, r, z
+    A, bb, Q, R, vec, use, act = work.A, work.b_unit, work.Q, work.R, work.vectors, work.use, work.active
     x0 = vec[0]
     x = vec[1]
 

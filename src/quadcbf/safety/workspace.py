@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from quadcbf.safety.qp import qp_workspace
+from quadcbf.safety.qp import QPWork, qp_workspace
 from quadcbf.safety.rows import row_count
 
 
@@ -28,9 +28,7 @@ class VelocityWork(NamedTuple):
     lo: np.ndarray  # (3,) -v_max
     hi: np.ndarray  # (3,) +v_max
     u: np.ndarray  # (3,) the safe command
-    qp_floats: np.ndarray  # qp.qp_workspace(rows, 3)
-    qp_flags: np.ndarray
-    qp_indices: np.ndarray
+    qp: QPWork  # qp.qp_workspace(rows, 3)
 
 
 class RotorWork(NamedTuple):
@@ -47,9 +45,7 @@ class RotorWork(NamedTuple):
     Gq: np.ndarray  # (3, 4) the offset point's thrust map (rows.offset_point_into)
     H: np.ndarray  # (3, 3) hat(e3) J^-1
     RJ: np.ndarray  # (3, 3) R hat(e3) J^-1
-    qp_floats: np.ndarray  # qp.qp_workspace(rows, 4)
-    qp_flags: np.ndarray
-    qp_indices: np.ndarray
+    qp: QPWork  # qp.qp_workspace(rows, 4)
 
 
 @njit(cache=True)
@@ -63,9 +59,8 @@ def most_rows(m, fp):
 def velocity_work(m, fp):
     """A VelocityWork for m obstacles and these filter settings."""
     geometric, rows = most_rows(m, fp)
-    floats, flags, indices = qp_workspace(rows, 3)
     return VelocityWork(np.zeros((rows, 3)), np.zeros(rows), np.zeros(geometric), np.zeros(geometric, dtype=np.bool_),
-                        np.full(3, -fp.v_max_m_s), np.full(3, fp.v_max_m_s), np.zeros(3), floats, flags, indices)
+                        np.full(3, -fp.v_max_m_s), np.full(3, fp.v_max_m_s), np.zeros(3), qp_workspace(rows, 3))
 
 
 @njit(cache=True)
@@ -73,10 +68,9 @@ def rotor_work(m, fp, veh):
     """A RotorWork for m obstacles, these filter settings and the vehicle the filter believes in."""
     geometric, rows = most_rows(m, fp)
     rows += 1  # the tilt row (tilt.tilt_row_into)
-    floats, flags, indices = qp_workspace(rows, 4)
     lo, hi = thrust_box(veh)
     return RotorWork(np.zeros((rows, 4)), np.zeros(rows), np.zeros(geometric), np.zeros(geometric, dtype=np.bool_),
-                     lo, hi, np.zeros(4), np.zeros((3, 4)), np.zeros((3, 3)), np.zeros((3, 3)), floats, flags, indices)
+                     lo, hi, np.zeros(4), np.zeros((3, 4)), np.zeros((3, 3)), np.zeros((3, 3)), qp_workspace(rows, 4))
 
 
 @njit(cache=True)
