@@ -9,14 +9,12 @@ The records: ``FlightInputs`` (everything fixed for the flight), ``FlightWork`` 
 tick to tick, allocated once) and ``FlightBuffers`` (the per-tick log). The controller and the filters see
 the estimate ``work.x_hat`` and the obstacles as the filter knows them; the plant is the true vehicle.
 
-Cost of the records in compiled code: numba increments every array's reference count when a function that
-receives it starts and decrements it when it ends, and a NamedTuple argument counts all its arrays (the three
-records hold about 74). A compiled call ``step(inp, work, log, ...)`` therefore did some 150 atomic reference
-count updates and copied about 4 KB of array structs; inlining it saves the copy, not the counting (numba
-binds the inlined arguments to new variables, which increments them all again). So ``loop.fly`` calls the
-steps on the fields they need: ``sense_and_guide_into``, ``finish_command`` and ``step_forcing``, inlined,
-the bodies of ``sense_and_guide``, ``finish_tick`` and ``physics_forcing`` (which the Python loops call
-with the records).
+Cost of the records in compiled code: a compiled call ``step(inp, work, log, ...)`` copies every array struct
+of the records it receives (the three hold about 74 arrays, some 4 KB), and numba would count a reference to
+each of them on entry and exit; ``loop.fly`` borrows its records (simulation/borrow.py), so nothing is counted,
+and calls the steps on the fields they need, so little is copied: ``sense_and_guide_into``, ``finish_command``
+and ``step_forcing``, inlined, the bodies of ``sense_and_guide``, ``finish_tick`` and ``physics_forcing``
+(which the Python loops call with the records).
 """
 
 from __future__ import annotations
