@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
-from numba import njit
+from numba import njit, typed
 
 from quadcbf.bench.cases import mission_scenario
 from quadcbf.simulation.borrow import borrow
@@ -35,6 +35,13 @@ def _write_through(rec):
 
 
 @njit
+def _borrowed_list_length(pair):
+    view = borrow(pair)
+    view[0][0] += 1.0
+    return len(view[1])
+
+
+@njit
 def _copy_of_borrowed(x):
     return borrow(x)[1:3].copy()  # a view of a borrowed array, copied into an array of its own
 
@@ -48,6 +55,16 @@ def test_a_borrowed_record_is_the_same_memory_and_values():
     np.testing.assert_array_equal(out, [1.0, 2.0])
     out[0] = -1.0  # owned: writable, and Python can keep it
     assert out.flags.owndata or out.base is not None
+
+
+def test_a_member_that_is_not_an_array_keeps_its_reference():
+    """Anything but an array or a tuple comes back as itself, counted as the new reference numba takes the result
+    for: a typed list in a record survives any number of borrows (without the count it was freed after the first)."""
+    values = typed.List([1.0, 2.0, 3.0])
+    pair = (np.zeros(1), values)
+    for _ in range(200):
+        assert _borrowed_list_length(pair) == 3
+    assert list(values) == [1.0, 2.0, 3.0] and pair[0][0] == 200.0
 
 
 def test_borrow_keeps_the_numba_type():

@@ -38,10 +38,14 @@ LEGACY_PACKED_WIDTH = 12  # logs written before boxes existed: spheres and cylin
 
 def _vec3(values, name: str) -> np.ndarray:
     arr = np.array(values, dtype=float).reshape(3)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be three finite numbers, got {arr.tolist()}")
+    listed = arr.tolist()
+    if not (math.isfinite(listed[0]) and math.isfinite(listed[1]) and math.isfinite(listed[2])):
+        raise ValueError(f"{name} must be three finite numbers, got {listed}")
     arr.setflags(write=False)
     return arr
+
+
+_UP = (0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,11 +72,14 @@ class Obstacle:
         object.__setattr__(self, "velocity_m_s", _vec3(self.velocity_m_s, "velocity"))
         object.__setattr__(self, "size_m", _vec3(self.size_m, "size"))
         axis = np.array(self.axis, dtype=float).reshape(3)
-        scale = np.max(np.abs(axis))  # normalise in two steps: no overflow for huge finite entries
-        if not np.isfinite(scale) or scale < 1e-9:
-            raise ValueError("cylinder axis must be a non-zero finite vector")
-        axis = axis / scale
-        object.__setattr__(self, "axis", _vec3(axis / np.linalg.norm(axis), "axis"))
+        if tuple(axis.tolist()) == _UP:  # the default: already a unit vector (the steps below return it exactly)
+            object.__setattr__(self, "axis", _vec3(axis, "axis"))
+        else:
+            scale = np.max(np.abs(axis))  # normalise in two steps: no overflow for huge finite entries
+            if not np.isfinite(scale) or scale < 1e-9:
+                raise ValueError("cylinder axis must be a non-zero finite vector")
+            axis = axis / scale
+            object.__setattr__(self, "axis", _vec3(axis / np.linalg.norm(axis), "axis"))
         if not math.isfinite(self.yaw_deg):
             raise ValueError("yaw must be a finite number of degrees")
         if self.shape == "box":
@@ -81,7 +88,7 @@ class Obstacle:
             if self.radius_m != 0.0:
                 raise ValueError("a box has no radius (radius_m must be 0)")
             return
-        if np.any(self.size_m != 0.0) or self.yaw_deg != 0.0:
+        if self.size_m.tolist() != [0.0, 0.0, 0.0] or self.yaw_deg != 0.0:
             raise ValueError("only a box has a size and a yaw")
         if not (self.radius_m > 0 and np.isfinite(self.radius_m)):
             raise ValueError("radius must be a positive finite number")

@@ -298,8 +298,10 @@ def solve_projection_qp_into(x_nom, G, b, lo, hi, slack_weight, out, work):
         return STATUS_SOLVED, 0.0
     nvm = n + 1
     nrm_ = m + 2 * n + 1
-    if work.A.shape[0] < nrm_ or work.A.shape[1] != nvm or work.Q.shape[0] != nvm:
-        raise ValueError("solve_projection_qp_into: the workspace is smaller than qp_workspace(m, n)'s")
+    if (work.A.shape[0] < nrm_ or work.A.shape[1] != nvm or work.b_unit.shape[0] < nrm_ or work.use.shape[0] < nrm_
+            or work.Q.shape != (nvm, nvm) or work.R.shape != (nvm, nvm) or work.vectors.shape != (6, nvm)
+            or work.active.shape[0] != nvm):
+        raise ValueError("solve_projection_qp_into: the workspace does not fit qp_workspace(m, n)'s shapes")
     A, bb, Q, R, vec, use, act = work.A, work.b_unit, work.Q, work.R, work.vectors, work.use, work.active
     x0 = vec[0]
     x = vec[1]

@@ -10,7 +10,9 @@ record again with every array, nested records' included, pointing at the same da
 memory-info pointer: the loop then works on the same memory with no atomic operation at all.
 
 A borrowed array owns nothing: it is valid while its owner is, so it must not outlive the call that
-borrowed it nor be returned to Python (the loop returns only arrays it allocated itself).
+borrowed it nor be returned to Python (the loop returns only arrays it allocated itself). Borrow a function's
+own arguments (its caller holds them for the whole call), never a temporary: ``borrow(np.zeros(3))`` points at
+memory freed right after the call.
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ def _borrowed(context, builder, typ, value):
     if isinstance(typ, types.BaseTuple):
         items = [_borrowed(context, builder, item, builder.extract_value(value, i)) for i, item in enumerate(typ)]
         return context.make_tuple(builder, typ, items)
-    return value
+    context.nrt.incref(builder, typ, value)  # anything else is returned as itself: a new reference, as numba
+    return value  # counts an intrinsic's result (a no-op for scalars; a typed list or a string stays alive)
 
 
 @intrinsic
