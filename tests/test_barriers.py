@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from helpers import flat_filter
@@ -294,6 +294,7 @@ def rotor_condition(x, l, kappa, h_of):
 
 @SETTINGS
 @given(seeds, st.sampled_from(["sphere", "cylinder-side", "cylinder-end"]))
+@example(6389426, "cylinder-end")  # inside by the switch's lead: assumed away, not failed
 def test_rotor_rows_are_the_linearised_cbf_condition(seed, geometry):
     rng = np.random.default_rng(seed)
     f0, x, l, kappa, q, q_dot = random_rotor_case(rng)
@@ -303,6 +304,8 @@ def test_rotor_rows_are_the_linearised_cbf_condition(seed, geometry):
     r_safe = ob.radius_m + safe_extra
     G, b, h, inside = rotor_rows(x, t0, pack([ob]), flat_filter(KIND_C3BF_ROTOR, kappa, safe_extra - l, l), VEH)
     pr, vr = ref_relative(q, q_dot, ob, t0, safe_extra)
+    # as for the velocity rows: beyond an end but closing fast, q may count as beside and be inside (seed 6389426)
+    assume(np.linalg.norm(pr) > r_safe)
     assert not inside[0]
     assert h[0] == pytest.approx(ref_h(pr, vr, r_safe), rel=1e-10, abs=1e-12)
 

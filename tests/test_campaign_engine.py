@@ -223,8 +223,15 @@ def test_part_files_share_one_schema_and_merge_to_the_schema_of_all_rows(tmp_pat
 def _cli(*args: str, **kwargs) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1] / "src"),
                                                         os.environ.get("PYTHONPATH", "")])}
+    # SIGINT back to its default in the child: a test run from a shell's background job inherits it ignored,
+    # and Python then never raises KeyboardInterrupt (the Ctrl-C test would see a campaign that ran to the end)
     return subprocess.Popen([sys.executable, "-m", "quadcbf.cli", "campaign", *args], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint, **kwargs)
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _wait_for_parts(out: Path, count: int, proc: subprocess.Popen, timeout_s: float = 240.0) -> int:
@@ -436,3 +443,13 @@ def test_replay_compares_a_collision_list_widened_to_text_as_equal():
         "collision_with"]
     assert compare({"collision_with": [1, "ground"], "min_clearance_m": -0.07, "rmse_m": [1.0, 0.5, 0.25]},
                    row) == ["collision_with", "min_clearance_m"]
+
+
+def test_a_warm_worker_leaves_the_collector_only_what_its_flights_make():
+    """warm_up() moves the modules and numba's kernels out of the cyclic collector's reach (gc.freeze): a
+    full collection during the flights then walks a few thousand objects, not the hundred thousand loaded."""
+    code = ("import gc; from quadcbf.campaigns.chunk import warm_up; warm_up(); "
+            "print(gc.get_freeze_count(), len(gc.get_objects()))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    frozen, tracked = int(out[-2]), int(out[-1])
+    assert frozen > 50_000 and tracked < frozen / 20, (frozen, tracked)

@@ -129,18 +129,28 @@ def test_campaign_flights_streamed_equal_logged():
         assert_same(flight_metrics(simulate(scenario)), streamed(scenario))
 
 
-def test_memory_does_not_grow_with_the_flight():
-    """Every buffer and accumulator of a streamed flight has the same size for a 2 s and a 20 s flight (only
-    the time-parametrised trajectory's reference table, an input, grows)."""
-    base = load_scenario("sec6_two_spheres")
+def _array_bytes(record) -> list[int]:
+    """The sizes of every array in a record and its nested records, in order."""
+    if isinstance(record, np.ndarray):
+        return [record.nbytes]
+    if isinstance(record, tuple):
+        return [n for member in record for n in _array_bytes(member)]
+    return []
+
+
+@pytest.mark.parametrize("name", ["sec6_two_spheres", "sec7_two_spheres_minsnap", "sec6_two_spheres_path"])
+def test_memory_does_not_grow_with_the_flight(name):
+    """Every array of a streamed flight's records (inputs, work, buffers, accumulators) has the same size for
+    a 2 s and a 20 s flight: a trajectory is sampled in the loop from its pieces, not tabled beforehand."""
+    base = load_scenario(name)
     from dataclasses import replace
 
     sizes = []
     for duration in (2.0, 20.0):
         prep = prepare(replace(base, duration_s=duration), streamed=True)
-        records = (*prep.buffers, *(v for v in prep.stats if isinstance(v, np.ndarray)))
-        sizes.append([r.nbytes for r in records])
+        sizes.append(_array_bytes((prep.inputs, prep.work, prep.buffers, prep.stats)))
     assert sizes[0] == sizes[1]
+    assert prep.inputs.guide_data.table.shape[0] == 0
 
 
 def test_a_tiny_candidate_buffer_gives_the_same_rotor_clearance(monkeypatch):

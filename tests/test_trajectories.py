@@ -570,3 +570,25 @@ def test_minsnap_reference_table_is_the_sampled_table_bit_for_bit() -> None:
         table = reference_table(traj, times)
         assert table.shape == (len(times), REF_WIDTH)
         assert np.array_equal(table.view(np.int64), expected.view(np.int64))
+
+
+@pytest.mark.parametrize("kind", ["minsnap", "csv", "hover"])
+def test_the_flight_loops_reference_is_the_table_bit_for_bit(kind) -> None:
+    """The loop samples a trajectory's pieces at each tick's time k / control_hz; its logged reference is
+    reference_table at the control ticks, bit for bit, also past the trajectory's end (held at rest)."""
+    from quadcbf.control.geometric import reference_table
+    from quadcbf.safety.config import SafetyConfig
+    from quadcbf.scenarios.model import Scenario
+    from quadcbf.simulation.inputs import control_times
+    from quadcbf.simulation.runner import simulate
+    from quadcbf.vehicle import iris
+
+    ms = MinimumSnap(np.array([[0.0, 0.0, 1.0], [1.5, 0.5, 1.2], [3.0, -0.5, 1.0]]), speed_m_s=1.2, yaw_rad=0.4)
+    trajectory = {"minsnap": ms, "csv": tabulate(ms, 0.01), "hover": Hover(np.array([0.2, 0.1, 1.0]), 2.0, 0.3)}[kind]
+    start = np.asarray(trajectory.sample(0.0).position, dtype=float).reshape(3)
+    scenario = Scenario(name=kind, duration_s=trajectory.duration_s + 0.7, vehicle=iris(), vehicle_radius_m=0.2,
+                        trajectory=trajectory, initial_position_m=start, control_hz=300.0, physics_hz=900.0,
+                        safety=SafetyConfig(filter="none"))
+    log = simulate(scenario)
+    table = reference_table(trajectory, control_times(scenario))
+    assert np.array_equal(log.reference.view(np.int64), table.view(np.int64))

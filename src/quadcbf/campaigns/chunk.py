@@ -12,6 +12,7 @@ with status "error"; nothing a flight does stops the chunk.
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -50,7 +51,12 @@ class ChunkResult(NamedTuple):
 
 def warm_up() -> float:
     """Load (or compile) the flight kernels in this process with one short flight; seconds it took the
-    first time, 0 afterwards. Engines call it before a worker's first chunk so rates exclude it."""
+    first time, 0 afterwards. Engines call it before a worker's first chunk so rates exclude it.
+
+    It then moves everything alive (the modules, numba's kernels and types: some 150,000 objects) out of
+    the cyclic garbage collector's reach with ``gc.freeze()``: they live as long as the process, and each
+    full collection during the flights would otherwise walk them all again (about 0.1 s, measured, the
+    first chunk's largest cost outside its loops). What they reference is still freed by reference counts."""
     if _WARM:
         return 0.0
     start = time.perf_counter()
@@ -60,6 +66,8 @@ def warm_up() -> float:
                         safety=SafetyConfig(filter="c3bf"))
     flight_metrics(simulate(scenario))
     simulate_many([scenario])  # the batch kernel (prange over flights) too
+    gc.collect()
+    gc.freeze()
     _WARM.append(time.perf_counter() - start)
     return _WARM[0]
 

@@ -32,8 +32,8 @@ from quadcbf.safety.box import face_bias, hides_target
 from quadcbf.safety.config import KIND_DISTANCE, FilterParams  # noqa: F401  (FilterParams re-exported)
 from quadcbf.safety.observer import observe, remember_command
 from quadcbf.safety.obstacles import BOX, COL_AXIS, COL_CENTER, COL_SHAPE, COL_VELOCITY, CYLINDER
-from quadcbf.safety.qp import STATUS_SOLVED, solve_projection_qp_into
-from quadcbf.safety.relative import relative_state
+from quadcbf.safety.qp import STATUS_SOLVED, row_dot, solve_projection_qp_into
+from quadcbf.safety.relative import relative_state, relative_tuples
 from quadcbf.safety.rows import rotor_rows, rotor_rows_into, row_count, velocity_rows, velocity_rows_into
 from quadcbf.safety.tilt import tilt_box, tilt_row_into
 from quadcbf.safety.workspace import (  # noqa: F401  (RotorWork, VelocityWork re-exported)
@@ -117,27 +117,21 @@ def blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, stalled):
             return -1
     for i in range(m):
         active = row_active(G, b, u, i, geometric)
-        if (stalled and active) or (not stalled and obstacles[i][COL_SHAPE] == BOX):
+        if stalled and active:  # the nearest active one: its gap from the tuples (no arrays to allocate)
+            p_tup, _, _, r_ob, _ = relative_tuples(q, q_dot, obstacles[i], t, fp.safe_extra_m, use_cone)
+            gap = norm3(p_tup) - r_ob - fp.safe_extra_m
+        elif not stalled and obstacles[i][COL_SHAPE] == BOX:
             p_rel, _, P, r_ob, _ = relative_state(q, q_dot, obstacles[i], t, fp.safe_extra_m, use_cone)
-            if not stalled and not hides_target(q, t, w_nom, p_rel, P, obstacles[i], fp.safe_extra_m,
-                                                fp.steer_time_s):
+            if not hides_target(q, t, w_nom, p_rel, P, obstacles[i], fp.safe_extra_m, fp.steer_time_s):
                 continue
             gap = norm3(p_rel) - r_ob - fp.safe_extra_m
-            if gap < best_gap:
-                best_gap, best = gap, i
+        else:
+            continue
+        if gap < best_gap:
+            best_gap, best = gap, i
     if best >= 0 and not stalled and not row_active(G, b, u, best, geometric):
         return -1
     return best
-
-
-@njit(cache=True, inline="always")
-def row_dot(G, k, w):
-    """G[k] @ w as a loop, in the same order and to the same bits as numba's @ on these short rows (a BLAS call,
-    with its overhead, per row)."""
-    total = 0.0
-    for j in range(w.shape[0]):
-        total += G[k, j] * w[j]
-    return total
 
 
 @njit(cache=True)

@@ -213,13 +213,20 @@ def _nominal_feasible(x_nom, G, b, lo, hi) -> bool:
     for j in range(x_nom.shape[0]):
         if not (lo[j] <= x_nom[j] <= hi[j]):
             return False
-    for i in range(G.shape[0]):
-        s = 0.0
-        for c in range(x_nom.shape[0]):
-            s += G[i, c] * x_nom[c]
-        if not s <= b[i]:
+    for i in range(G.shape[0]):  # noqa: SIM110 (a loop: numba compiles no generator for all())
+        if not row_dot(G, i, x_nom) <= b[i]:
             return False
     return True
+
+
+@njit(cache=True, inline="always")
+def row_dot(G, k, w):
+    """G[k] @ w as a loop, in the same order and to the same bits as numba's @ on these short rows (a BLAS call,
+    with its overhead, per row)."""
+    total = 0.0
+    for j in range(w.shape[0]):
+        total += G[k, j] * w[j]
+    return total
 
 
 @njit(cache=True)

@@ -4,7 +4,9 @@ Everything wrong with a file is reported as a :class:`ScenarioError` naming the 
 and the reason, so a command-line tool can print it and exit without a traceback. Sections are read in
 an order that lets every check rely on the ones before it: vehicle, sim, controller, safety,
 obstacles, trajectory, then the initial state (whose default is the trajectory start) and last the
-check that the vehicle does not start inside an obstacle.
+check that the vehicle does not start inside an obstacle. The sections that are values of their own table
+alone ([vehicle], rates, [controller], [safety], [world], [wind], [plant], [sensing]) are validated once
+per distinct table and remembered (scenarios/section_memo.py): a campaign's flights share them.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from quadcbf.safety.obstacles import Obstacle
 from quadcbf.scenarios import limits
 from quadcbf.scenarios.library import missing_hint, resolve_scenario
 from quadcbf.scenarios.model import BACKENDS, Scenario, physics_substeps
+from quadcbf.scenarios.section_memo import section
 from quadcbf.scenarios.toml_files import read_toml, tomllib  # noqa: F401 (tomllib: callers parse TOML text with it)
 from quadcbf.scenarios.validation import ScenarioError, Table, fmt, reraise_as
 from quadcbf.sensing.config import ESTIMATORS, SensingConfig
@@ -134,14 +137,14 @@ def _parse(data: dict[str, Any], source: Path | None) -> Scenario:
     description = root.string("description", "")
     duration_s = root.number("duration", positive=True)
 
-    vehicle, vehicle_radius_m = _vehicle(root.table("vehicle"))
-    physics_hz, control_hz = _sim(root.table("sim"))
-    backend, contacts = _engine(root.table("sim"))
+    vehicle, vehicle_radius_m = section(_vehicle, root.table("vehicle"))
+    physics_hz, control_hz = section(_sim, root.table("sim"))
+    backend, contacts = _engine(root.table("sim"))  # not remembered: it asks whether mujoco is installed
     too_big = limits.flight_size_problem(duration_s, control_hz, physics_hz)
     if too_big:
         raise root.error("duration", too_big)
-    gains = _controller(root.table("controller"), vehicle)
-    safety = _safety(root.table("safety"))
+    gains = section(_controller, root.table("controller"), vehicle)
+    safety = section(_safety, root.table("safety"))
     obstacles = tuple(_obstacle(t) for t in root.tables("obstacles"))
     too_big = limits.flight_size_problem(duration_s, control_hz, physics_hz, len(obstacles))
     if too_big:
@@ -149,11 +152,11 @@ def _parse(data: dict[str, Any], source: Path | None) -> Scenario:
     trajectory_table = root.table("trajectory", required=True)
     trajectory = _trajectory(trajectory_table, duration_s)
     progress = _progress(trajectory_table)
-    world = _world(root.table("world"))
-    wind = _wind(root.table("wind"))
+    world = section(_world, root.table("world"))
+    wind = section(_wind, root.table("wind"))
     pushes = tuple(_push(t, duration_s) for t in root.tables("disturbance"))
-    plant = _plant(root.table("plant"))
-    sensing = _sensing(root.table("sensing"), control_hz)
+    plant = section(_plant, root.table("plant"))
+    sensing = section(_sensing, root.table("sensing"), control_hz)
 
     initial = root.table("initial")
     initial.check_keys(INITIAL_KEYS)

@@ -1,6 +1,9 @@
 """The reference and the nominal velocity of one control tick, for the three kinds of mission.
 
-- "time": the reference table's row for the tick (a time-parametrised trajectory on the flight's clock);
+- "time": the trajectory at the tick's time k / control_hz on the flight's clock: a minimum-snap one sampled
+  from its pieces (trajectories/sampling.py; the bits of control.geometric.reference_table by construction:
+  the same coefficients, segment and Horner order), any other read from that table, computed before the
+  flight (simulation/inputs.py);
   v_nom = v_d - (k_x/k_v) e_x (control/geometric.py).
 - "path": the same trajectory on its own clock tau = t - lag, advancing at the rate of
   trajectories/progress.py (driven by the reference's lead ahead of the vehicle along the path's tangent)
@@ -41,11 +44,13 @@ class GuidanceParams(NamedTuple):
     waypoint_gain_1_s: float
     reach_radius_m: float
     yaw_rad: float
+    control_hz: float  # the tick k is at k / control_hz s (the reference table's times, bit for bit)
 
 
 class GuidanceData(NamedTuple):
-    table: np.ndarray  # (n, REF_WIDTH) the reference at every tick on the flight's clock ("time", "path")
-    breaks: np.ndarray  # base.Pieces of the trajectory ("path")
+    table: np.ndarray  # (n, REF_WIDTH) the reference at every tick on the flight's clock ("time", "path");
+    #                    (0, REF_WIDTH) for a minimum-snap trajectory: its pieces are sampled instead
+    breaks: np.ndarray  # base.Pieces of the trajectory ("time", "path")
     coeffs: np.ndarray
     waypoints: np.ndarray  # (w, 3) ("waypoints")
 
@@ -77,10 +82,19 @@ def copy_row(table, k, out):
 
 
 @njit(cache=True)
+def scheduled_reference(k, gp, gd, out):
+    """The trajectory at tick k on the flight's clock, t = k / control_hz: from its pieces, or the table's row."""
+    if gd.table.shape[0] == 0:
+        sample_pieces(gd.breaks, gd.coeffs, k / gp.control_hz, out)
+    else:
+        copy_row(gd.table, k, out)
+
+
+@njit(cache=True)
 def _path_reference(k, t, x_hat, gp, gd, gs, obstacles, known, safe_extra_m, ref_out):
     lag = gs.lag_s[0]
     if lag == 0.0:
-        copy_row(gd.table, k, gs.raw)
+        scheduled_reference(k, gp, gd, gs.raw)
     else:
         sample_pieces(gd.breaks, gd.coeffs, t - lag, gs.raw)
     speed2 = 0.0
@@ -190,7 +204,7 @@ def guidance_tick(k, t, x_hat, x_true, gains, gp, gd, gs, obstacles, known, safe
         if gp.mode == GUIDE_PATH:
             sigma = _path_reference(k, t, x_hat, gp, gd, gs, obstacles, known, safe_extra_m, ref_out)
         else:
-            copy_row(gd.table, k, ref_out)
+            scheduled_reference(k, gp, gd, ref_out)
             for a in range(3):
                 gs.e_x[a] = x_hat[a] - ref_out[REF_POS + a]
         nominal_velocity_into(x_hat, ref_out, gains, v_nom_out)

@@ -98,27 +98,44 @@ def believed_obstacles(scenario: Scenario) -> np.ndarray:
     return packed
 
 
+def in_loop_reference(trajectory) -> bool:
+    """Whether the flight loop samples this trajectory from its pieces (no table before the flight)."""
+    return hasattr(trajectory, "reference_into") and hasattr(trajectory, "pieces")
+
+
 def _guidance(scenario: Scenario, times: np.ndarray, reference: np.ndarray) -> tuple[GuidanceParams, GuidanceData]:
-    """Guidance records; fills ``reference`` with the trajectory on the flight's clock (time and path kinds). The
-    mission's arrays are copied, writable and contiguous whatever the trajectory froze, so that every flight's
-    records have one numba type and the flight loop compiles once (tests/test_streamed_metrics.py)."""
+    """Guidance records. A minimum-snap trajectory (one whose table is its pieces' bits: ``reference_into``)
+    is sampled from its pieces by the flight loop at each tick; any other is tabled before the flight into
+    ``reference`` on the flight's clock (the table held; else it is a (0, REF_WIDTH) array): a CSV's
+    ``sample`` interpolates in other rounding than its pieces, and a trajectory built in code may have only
+    ``sample``. The mission's arrays are copied, writable and contiguous whatever the trajectory froze, so
+    that every flight's records have one numba type and the flight loop compiles once
+    (tests/test_streamed_metrics.py)."""
     mission = scenario.trajectory
+    hz = float(scenario.control_hz)
+    untabled = np.zeros((0, REF_WIDTH))
     none_pieces = (np.zeros(2), np.zeros((1, REF_WIDTH, 1)))
     if isinstance(mission, WaypointMission):
         params = GuidanceParams(GUIDE_WAYPOINTS, 1.0, mission.speed_m_s, mission.gain_1_s, mission.reach_radius_m,
-                                mission.yaw_rad)
-        return params, GuidanceData(reference, *none_pieces, np.array(mission.waypoints_m, dtype=float))
-    reference_table_into(mission, times, reference)
-    if scenario.progress.mode == "path":
-        if not hasattr(mission, "pieces"):
-            raise ValueError(f"trajectory.progress = 'path' needs a trajectory the flight loop can sample at any "
-                             f"time (minsnap, csv or hover), not a {type(mission).__name__}")
+                                mission.yaw_rad, hz)
+        return params, GuidanceData(untabled, *none_pieces, np.array(mission.waypoints_m, dtype=float))
+    path = scenario.progress.mode == "path"
+    if path and not hasattr(mission, "pieces"):
+        raise ValueError(f"trajectory.progress = 'path' needs a trajectory the flight loop can sample at any "
+                         f"time (minsnap, csv or hover), not a {type(mission).__name__}")
+    in_loop = in_loop_reference(mission)
+    table = untabled if in_loop else reference
+    if not in_loop:
+        reference_table_into(mission, times, reference)
+    sampled = none_pieces
+    if path or in_loop:
         pieces = mission.pieces()
-        params = GuidanceParams(GUIDE_PATH, scenario.progress.error_m, 0.0, 0.0, 0.0, 0.0)
-        return params, GuidanceData(reference, np.array(pieces.breaks, dtype=float),
-                                    np.array(pieces.coeffs, dtype=float), np.zeros((1, 3)))
-    return GuidanceParams(GUIDE_TIME, 1.0, 0.0, 0.0, 0.0, 0.0), GuidanceData(reference, *none_pieces,
-                                                                              np.zeros((1, 3)))
+        sampled = (np.array(pieces.breaks, dtype=float), np.array(pieces.coeffs, dtype=float))
+    if path:
+        params = GuidanceParams(GUIDE_PATH, scenario.progress.error_m, 0.0, 0.0, 0.0, 0.0, hz)
+    else:
+        params = GuidanceParams(GUIDE_TIME, 1.0, 0.0, 0.0, 0.0, 0.0, hz)
+    return params, GuidanceData(table, *sampled, np.zeros((1, 3)))
 
 
 def flight_buffers(n_ticks: int, n_obstacles: int, filtered: bool) -> FlightBuffers:
@@ -139,10 +156,10 @@ def flight_records(scenario: Scenario, filtered: bool, streamed: bool = False,
     times = control_times(scenario)
     obstacles = believed_obstacles(scenario)
     log = flight_buffers(1 if streamed else len(times), len(obstacles), filtered)
-    table = log.reference
-    if streamed:  # a trajectory's table is written whole by _guidance; a waypoint mission's one row is zeros
-        waypoints = isinstance(scenario.trajectory, WaypointMission)
-        table = np.zeros((1, REF_WIDTH)) if waypoints else np.empty((len(times), REF_WIDTH))
+    # a trajectory without pieces is tabled before the flight: into the log's reference, or for a streamed
+    # (metrics-only) flight into a table of its own (the log holds one row, reused every tick)
+    tabled = not isinstance(scenario.trajectory, WaypointMission) and not in_loop_reference(scenario.trajectory)
+    table = np.empty((len(times), REF_WIDTH)) if streamed and tabled else log.reference
     guide, guide_data = _guidance(scenario, times, table)
     x0 = initial_vector(scenario)
     delay = delay_steps(scenario.sensing.latency_s, scenario.physics_hz)

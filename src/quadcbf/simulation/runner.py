@@ -26,6 +26,7 @@ from quadcbf.scenarios.limits import flight_size_problem
 from quadcbf.scenarios.model import BACKENDS, Scenario
 from quadcbf.simulation.clock import cycles_per_second
 from quadcbf.simulation.flight_stats import C_TICK, FlightStats
+from quadcbf.simulation.guidance import GuidanceData
 from quadcbf.simulation.inputs import (  # noqa: F401  (filter_params, initial_vector: part of this module's API)
     control_times,
     filter_params,
@@ -126,16 +127,18 @@ def _check_arguments(scenario, filter_name, solver, safety_filter, backend) -> N
         check_backend(backend)
 
 
-def _check_inputs(scenario: Scenario, ref: np.ndarray, x0: np.ndarray) -> None:
-    """Refuse what would fly into NaN from the first tick (scenarios built in code skip the loader's checks)."""
-    with np.errstate(over="ignore", invalid="ignore"):
-        total = ref.sum()  # finite only if every entry is: the row-wise check then need not run
-    if not np.isfinite(total):
-        bad = ~np.all(np.isfinite(ref), axis=1)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise InputError(f"{_where(scenario)}: the trajectory gives a non-finite reference at t = "
-                             f"{k / scenario.control_hz:.3f} s")
+def _check_inputs(scenario: Scenario, guide: GuidanceData, x0: np.ndarray) -> None:
+    """Refuse what would fly into NaN from the first tick (scenarios built in code skip the loader's checks):
+    a non-finite reference in the table or the pieces the loop samples, an insane initial state."""
+    for ref, times in ((guide.table, None), (guide.coeffs.reshape(len(guide.coeffs), -1), guide.breaks)):
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = ref.sum()  # finite only if every entry is: the row-wise check then need not run
+        if not np.isfinite(total):
+            bad = ~np.all(np.isfinite(ref), axis=1)
+            if bad.any():
+                k = int(np.argmax(bad))
+                t = k / scenario.control_hz if times is None else float(times[k])
+                raise InputError(f"{_where(scenario)}: the trajectory gives a non-finite reference at t = {t:.3f} s")
     if not state_is_sane(x0):
         raise InputError(f"{_where(scenario)}: the initial state is out of range ({state_problem(x0)})")
 
@@ -270,7 +273,7 @@ def prepare(scenario: Scenario, filter_name: str | None = None, solver: str | No
         settings = scenario_filter_params(scenario)
         inputs, work, buffers = flight_records(scenario, filtered=level is not None, streamed=streamed,
                                                settings=settings)
-    _check_inputs(scenario, inputs.guide_data.table if streamed else buffers.reference, inputs.x0)
+    _check_inputs(scenario, inputs.guide_data, inputs.x0)
     builtin_filter = safety_filter is None and level is not None
     meta = flight_meta(scenario, label, level, builtin_filter, compiled, with_parameters=not streamed,
                        settings=settings)
