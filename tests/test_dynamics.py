@@ -448,3 +448,22 @@ def test_allocation_properties(name, f, mx, my, mz):
 def test_vehicle_rejects_parameters_the_dynamics_cannot_use(change, message):
     with pytest.raises(ValueError, match=re.escape(message)):
         replace(iris(), **change)
+
+
+def test_vehicle_arrays_are_computed_once_and_handed_out_as_copies():
+    """Vehicle.arrays() and hover_rotor_speeds_rad_s come from one computation per Vehicle, yet each call owns
+    its arrays: what one flight's record does to them never reaches the next (and the values are the
+    definitions': the inverses and the hover solve)."""
+    vehicle = replace(iris(), mass_kg=1.7)  # a Vehicle of its own
+    first = vehicle.arrays()
+    np.testing.assert_array_equal(first.inertia_inv, np.linalg.inv(vehicle.inertia_kg_m2))
+    np.testing.assert_array_equal(first.allocation_inv, np.linalg.inv(vehicle.allocation))
+    hover = vehicle.hover_rotor_speeds_rad_s
+    np.testing.assert_allclose(vehicle.thrust_coefficient * hover**2 @ np.ones(4), 1.7 * GRAVITY_M_S2, rtol=1e-12)
+    for array in (a for a in first if isinstance(a, np.ndarray)):
+        array[...] = np.nan
+    hover[:] = np.nan
+    again = vehicle.arrays()
+    assert all(np.all(np.isfinite(a)) for a in again if isinstance(a, np.ndarray))
+    assert np.all(np.isfinite(vehicle.hover_rotor_speeds_rad_s))
+    assert again.inertia_kg_m2 is not first.inertia_kg_m2 and again.mass_kg == 1.7

@@ -7,6 +7,7 @@ built from the rotor geometry:
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from functools import cache
 from typing import NamedTuple
@@ -122,7 +123,7 @@ class Vehicle:
 
     @property
     def hover_rotor_speeds_rad_s(self) -> np.ndarray:
-        return np.sqrt(self.hover_thrusts_n / self.thrust_coefficient)
+        return _derived(self).hover_rotor_speeds_rad_s.copy()
 
     def with_motor_lag(self, time_constant_s: float) -> Vehicle:
         from dataclasses import replace
@@ -130,14 +131,34 @@ class Vehicle:
         return replace(self, motor_time_constant_s=time_constant_s)
 
     def arrays(self) -> VehicleArrays:
-        A = self.allocation
-        J = np.array(self.inertia_kg_m2)
-        return VehicleArrays(
-            float(self.mass_kg), J, np.linalg.inv(J), A, np.linalg.inv(A),
-            float(self.thrust_coefficient), float(self.torque_coefficient),
-            float(self.rotor_speed_min_rad_s), float(self.rotor_speed_max_rad_s),
-            np.array(self.drag_body), float(self.motor_time_constant_s),
+        """The kernels' record of this vehicle, with arrays of its own (a flight may hold it as it likes)."""
+        return copy_arrays(_derived(self).arrays)
+
+
+class _Derived(NamedTuple):
+    arrays: VehicleArrays
+    hover_rotor_speeds_rad_s: np.ndarray
+
+
+_DERIVED: weakref.WeakKeyDictionary[Vehicle, _Derived] = weakref.WeakKeyDictionary()
+"""What a vehicle's parameters give (two inverses, the hover solve), computed once per Vehicle: a campaign's
+flights share one Vehicle (scenarios/section_memo.py) and each flight's set-up asked for them again."""
+
+
+def _derived(vehicle: Vehicle) -> _Derived:
+    derived = _DERIVED.get(vehicle)
+    if derived is None:
+        A = vehicle.allocation
+        J = np.array(vehicle.inertia_kg_m2)
+        arrays = VehicleArrays(
+            float(vehicle.mass_kg), J, np.linalg.inv(J), A, np.linalg.inv(A),
+            float(vehicle.thrust_coefficient), float(vehicle.torque_coefficient),
+            float(vehicle.rotor_speed_min_rad_s), float(vehicle.rotor_speed_max_rad_s),
+            np.array(vehicle.drag_body), float(vehicle.motor_time_constant_s),
         )
+        derived = _Derived(arrays, np.sqrt(vehicle.hover_thrusts_n / vehicle.thrust_coefficient))
+        _DERIVED[vehicle] = derived
+    return derived
 
 
 @cache

@@ -4,6 +4,7 @@ carries from tick to tick, and the log buffers it fills."""
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -75,6 +76,11 @@ def scenario_filter(scenario: Scenario, solver: str = "active-set") -> SafetyFil
     fp, _ = scenario_filter_params(scenario)
     return make_filter(fp, believed_obstacles(scenario), scenario.vehicle.arrays(), scenario.gains.k_velocity,
                        solver)
+
+
+_estimator_params = lru_cache(maxsize=256)(estimator_params)
+"""estimator_params of a (hashable, frozen) SensingConfig and period, once per distinct pair: a NamedTuple of
+numbers, shared by the flights that sense alike."""
 
 
 def control_times(scenario: Scenario) -> np.ndarray:
@@ -176,7 +182,7 @@ def flight_records(scenario: Scenario, filtered: bool, streamed: bool = False,
         turbulence=turbulence_params(scenario.wind.turbulence, 1.0 / scenario.control_hz),
         wind_seed=scenario.wind.seed, ground_z_m=scenario.world.ground_z_m if scenario.world.ground else 0.0,
         pushes=pack_pushes(scenario.pushes), delay_steps=delay,
-        estimator=estimator_params(scenario.sensing, 1.0 / scenario.control_hz),
+        estimator=_estimator_params(scenario.sensing, 1.0 / scenario.control_hz),
     )
     known = np.full(len(obstacles), math.isinf(scenario.sensing.detection_range_m), dtype=np.bool_)
     work = FlightWork(new_state(x0[0:3]), delay_buffer(delay, inputs.substeps), no_forcing(), known,
