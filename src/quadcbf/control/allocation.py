@@ -23,7 +23,7 @@ def allocate_thrusts(f_collective, moments, veh):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def allocate_thrusts_into(f_collective, moments, veh, out):
     """allocate_thrusts written into ``out`` (4,), element by element (the flight loop's form: no allocation)."""
     f_max = veh.thrust_coefficient * veh.rotor_speed_max_rad_s**2
@@ -71,7 +71,7 @@ def thrusts_to_rotor_speeds(thrusts, veh):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def thrusts_to_rotor_speeds_into(thrusts, veh, out):
     """Rotor speeds (rad/s) for thrusts (N), negative thrusts as zero, into ``out`` (4,)."""
     for i in range(4):

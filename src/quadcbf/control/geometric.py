@@ -73,7 +73,7 @@ def nominal_velocity(x, ref_row, gains):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def nominal_velocity_into(x, ref_row, gains, out):
     """nominal_velocity written into ``out`` (3,): the flight loop's form, without an allocation."""
     pull = gains.k_position / gains.k_velocity
@@ -81,20 +81,20 @@ def nominal_velocity_into(x, ref_row, gains, out):
         out[a] = ref_row[REF_VEL + a] - pull * (x[a] - ref_row[REF_POS + a])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _columns(x):
     """Columns of R (body to world) from the row-major state entries 6:15, as tuples."""
     return (x[6], x[9], x[12]), (x[7], x[10], x[13]), (x[8], x[11], x[14])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _drag_world(r0, r1, r2, drag, v):
     """R D R^T v: the world-frame drag matrix applied to v (drag force is its negative)."""
     vb = V.mat_t_vec(r0, r1, r2, v)
     return V.mat_vec(r0, r1, r2, (drag[0] * vb[0], drag[1] * vb[1], drag[2] * vb[2]))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def desired_force(x, ref_row, v_cmd, gains, veh):
     """F_d (N, world, a 3-tuple) for a commanded velocity, with the optional drag feed-forward."""
     m = veh.mass_kg
@@ -107,7 +107,7 @@ def desired_force(x, ref_row, v_cmd, gains, veh):
     return F
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def attitude_control(x, F, ref_row, gains, veh):
     """Collective thrust f (N) and body moments M (N m, a 3-tuple) for a desired force F_d."""
     r0, r1, r2 = _columns(x)

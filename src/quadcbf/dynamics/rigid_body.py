@@ -51,7 +51,7 @@ def no_forcing() -> Forcing:
     return Forcing(np.zeros(3), np.zeros(3), np.zeros(3))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def state_derivative_into(x, veh, forcing, dx):
     """Write the time derivative of the 22-element state into dx (rotor entries 0: see rk4_step)."""
     A, J, Ji, D = veh.allocation, veh.inertia_kg_m2, veh.inertia_inv, veh.drag_body
@@ -113,7 +113,7 @@ def rk4_scratch() -> np.ndarray:
     return np.zeros((RK4_SCRATCH_ROWS, 22))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clip_into(rotor_cmd, veh, out):
     """out = np.minimum(np.maximum(rotor_cmd, lo), hi), element by element (NaN kept as numpy keeps it)."""
     lo, hi = veh.rotor_speed_min_rad_s, veh.rotor_speed_max_rad_s
@@ -123,7 +123,7 @@ def _clip_into(rotor_cmd, veh, out):
         out[i] = c if (c <= hi or np.isnan(c)) else hi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lag_into(w0, target, t, tau, out):
     """out = _lagged_rotor_speeds(w0, target, t, tau), without allocating."""
     decay = np.exp(-t / tau)
@@ -131,7 +131,7 @@ def _lag_into(w0, target, t, tau, out):
         out[i] = target[i] + (w0[i] - target[i]) * decay
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def orthonormalize_state(x):
     """math3d.orthonormalize of the rotation x[6:15] (row-major), in place, with the same arithmetic."""
     a0, a1, a2 = x[6], x[9], x[12]  # columns a, b, c of R

@@ -92,7 +92,7 @@ def tie_break_direction(p_rel, P, obstacle):
     return -d if flip else d
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def is_stalled(u, w_nom):
     speed = norm3(w_nom)
     return speed > STALL_MIN_SPEED_M_S and norm3(u) < STALL_RATIO * speed
@@ -134,7 +134,7 @@ def blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, stalled):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def row_active(G, b, u, i, geometric):
     """Whether row i is active at u in any block of rows (rows.row_count: every geometric-th row)."""
     for k in range(i, G.shape[0], geometric):  # noqa: SIM110  (a loop: numba compiles no generator for any())
@@ -243,7 +243,7 @@ def off_the_ground(direction, p_rel):
     return d / n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mark_outcome(G, b, w, w_nom, inside, status, tie, active_out, flags_out):
     """Flags of the call, and per obstacle whether its row (or its robust row) is active at the command."""
     geometric = inside.shape[0]
@@ -260,7 +260,7 @@ def mark_outcome(G, b, w, w_nom, inside, status, tie, active_out, flags_out):
     flags_out[FLAG_INSIDE] = 1.0 if np.any(inside) else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def drop_unknown(known, G, b, h, inside):
     """Obstacles the vehicle has not detected yet (``known[i]`` False) constrain nothing: zero rows with
     b = +inf (the QP skips them; the obstacle's robust row too), h NaN (not evaluated), not inside."""
@@ -284,7 +284,7 @@ def velocity_problem(x, t, a_d, obstacles, known, fp, kv_over_m):
     return G, b, h, inside, lo, hi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def speed_box(x, a_d, fp, kv_over_m, lo, hi):
     """lo, hi (3,) = the command's box: +-v_max, narrowed by tilt_box with the robust settings (which keep the
     commanded tilt within TILT_LIMIT_DEG)."""

@@ -54,7 +54,7 @@ def observer_state() -> np.ndarray:
     return np.zeros(OBSERVER_SIZE)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def observer_on(fp):
     """Whether the cone rows use the estimate: robust settings with a disturbance bound (module docstring)."""
     return fp.normalized_cone and (fp.disturbance_accel_m_s2 > 0.0 or fp.disturbance_vertical_m_s2 > 0.0)
@@ -71,7 +71,7 @@ def clamp_to_bounds(d, d_h, d_v):
     d[2] = min(max(d[2], -d_v), d_v)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def observe(fp, t, v):
     """Advance the observer to time t with the velocity estimate v (start it at the first call)."""
     s = fp.observer
@@ -93,7 +93,7 @@ def observe(fp, t, v):
     s[T_LAST] = t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def remember_command(fp, v, u, a_d, kv_over_m):
     """The rate of xi until the next tick: the model's v' under the command u, plus d_hat."""
     s = fp.observer

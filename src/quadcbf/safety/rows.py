@@ -48,7 +48,7 @@ ESCAPE_SPEED_M_S = 0.5  # separation rate demanded when already inside a safe ra
 ESCAPE_GAIN_1_S = 5.0  # how fast that rate is demanded (about the velocity loop's k_v/m)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def barrier_gradient(p_rel, v_rel, P, r, use_cone, kappa, fallback, normalized=False):
     """(P g, c0, h, inside): the condition (P g) . a_rel + c0 >= 0 for one obstacle (fallback: the escape
     direction when p_rel has none, relative.relative_state). p_rel, v_rel and P g are 3-tuples, P a row-major
@@ -64,7 +64,7 @@ def barrier_gradient(p_rel, v_rel, P, r, use_cone, kappa, fallback, normalized=F
     return matrix_vector(P, g), c0, h, inside
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def normalise_row(G, b, k, rhs):
     """b[k] = rhs, then row k and b[k] divided by the row's norm (its squares summed in column order), both left
     as they are when the row vanishes: every row of both levels is a unit row."""
@@ -79,7 +79,7 @@ def normalise_row(G, b, k, rhs):
         b[k] = rhs / scale
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def row_count(m, fp):
     """(geometric, blocks) of the filter's QP for m obstacles: ``geometric`` rows per block, one per obstacle
     and one for the ground (if any); block 0 is the filter's own barrier, and further blocks repeat every
@@ -90,7 +90,7 @@ def row_count(m, fp):
     return geometric, gains * (2 if robust else 1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def block_spec(block, fp):
     """(own barrier?, thrust gain beta) of block ``block`` (row_count): the filter's own barrier at each end of
     the gain interval, then the robust distance rows at each end."""
@@ -100,7 +100,7 @@ def block_spec(block, fp):
     return block < gains, beta
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def geometry(q, q_dot, obstacles, i, t, extra_m, use_cone, fp):
     """relative_tuples of point q against obstacle i, or against the ground plane for i = len(obstacles)."""
     if i < obstacles.shape[0]:
@@ -125,7 +125,7 @@ def barrier_row(q, q_dot, obstacles, i, t, fp, lift_m, use_cone, kappa, robust):
     return gP, c0, h, inside
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def row_kappa(i, m, fp, kappa):
     """The class-K gain of row i: the filter's, except for the ground plane's, which uses GROUND_KAPPA_1_S.
     A plane cannot be gone round, only braked for, so it needs no early steering; with kappa = 1 its row
@@ -137,7 +137,7 @@ def row_kappa(i, m, fp, kappa):
     return kappa if i < m else max(kappa, GROUND_KAPPA_1_S)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def own_kappa(fp):
     """kappa of the filter's own rows: the declared one, but for the robust "distance" filter at least the
     robust rows' (safety/robust.py): its rows carry the worst-case cost themselves, and at kappa = 1 that cost

@@ -109,7 +109,7 @@ def in_loop_reference(trajectory) -> bool:
     return hasattr(trajectory, "reference_into") and hasattr(trajectory, "pieces")
 
 
-def _guidance(scenario: Scenario, times: np.ndarray, reference: np.ndarray) -> tuple[GuidanceParams, GuidanceData]:
+def _guidance(scenario: Scenario, reference: np.ndarray) -> tuple[GuidanceParams, GuidanceData]:
     """Guidance records. A minimum-snap trajectory (one whose table is its pieces' bits: ``reference_into``)
     is sampled from its pieces by the flight loop at each tick; any other is tabled before the flight into
     ``reference`` on the flight's clock (the table held; else it is a (0, REF_WIDTH) array): a CSV's
@@ -132,7 +132,7 @@ def _guidance(scenario: Scenario, times: np.ndarray, reference: np.ndarray) -> t
     in_loop = in_loop_reference(mission)
     table = untabled if in_loop else reference
     if not in_loop:
-        reference_table_into(mission, times, reference)
+        reference_table_into(mission, control_times(scenario), reference)
     sampled = none_pieces
     if path or in_loop:
         pieces = mission.pieces()
@@ -159,14 +159,14 @@ def flight_records(scenario: Scenario, filtered: bool, streamed: bool = False,
     """The three records of a flight (simulation/tick.py), its log buffers zeroed: one row per tick, or for a
     ``streamed`` (metrics-only) flight one row reused every tick, the reference table then held apart.
     ``settings``: ``scenario_filter_params(scenario)``, if the caller has it."""
-    times = control_times(scenario)
+    n_ticks = control_ticks(scenario.duration_s, scenario.control_hz)
     obstacles = believed_obstacles(scenario)
-    log = flight_buffers(1 if streamed else len(times), len(obstacles), filtered)
-    # a trajectory without pieces is tabled before the flight: into the log's reference, or for a streamed
-    # (metrics-only) flight into a table of its own (the log holds one row, reused every tick)
+    log = flight_buffers(1 if streamed else n_ticks, len(obstacles), filtered)
+    # a trajectory the loop does not sample is tabled before the flight: into the log's reference, or for a
+    # streamed (metrics-only) flight into a table of its own (the log holds one row, reused every tick)
     tabled = not isinstance(scenario.trajectory, WaypointMission) and not in_loop_reference(scenario.trajectory)
-    table = np.empty((len(times), REF_WIDTH)) if streamed and tabled else log.reference
-    guide, guide_data = _guidance(scenario, times, table)
+    table = np.empty((n_ticks, REF_WIDTH)) if streamed and tabled else log.reference
+    guide, guide_data = _guidance(scenario, table)
     x0 = initial_vector(scenario)
     delay = delay_steps(scenario.sensing.latency_s, scenario.physics_hz)
     fp, bounds = settings if settings is not None else scenario_filter_params(scenario)

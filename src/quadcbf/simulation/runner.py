@@ -22,7 +22,7 @@ from quadcbf.errors import InputError, RunError
 from quadcbf.safety.config import FILTER_KINDS, FILTERS, KIND_C3BF_ROTOR, KIND_NONE, SOLVERS
 from quadcbf.safety.filters import SafetyFilter, make_filter
 from quadcbf.safety.obstacles import pack
-from quadcbf.scenarios.limits import flight_size_problem
+from quadcbf.scenarios.limits import control_ticks, flight_size_problem
 from quadcbf.scenarios.model import BACKENDS, Scenario
 from quadcbf.simulation.clock import cycles_per_second
 from quadcbf.simulation.flight_stats import C_TICK, FlightStats
@@ -266,7 +266,7 @@ def prepare(scenario: Scenario, filter_name: str | None = None, solver: str | No
         level = None if fp_kind == KIND_NONE else "rotor" if fp_kind == KIND_C3BF_ROTOR else "velocity"
     compiled = safety_filter is None and backend is None and (
         scenario.safety.solver == "active-set" or level is None)
-    n_ticks = len(control_times(scenario))
+    n_ticks = control_ticks(scenario.duration_s, scenario.control_hz)
     if streamed and (not compiled or n_ticks < 2):
         return None
     with reraise_value_error(_where(scenario)):
