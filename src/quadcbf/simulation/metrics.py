@@ -29,7 +29,6 @@ written).
 from __future__ import annotations
 
 import math
-from functools import cache
 
 import numpy as np
 
@@ -237,7 +236,7 @@ def violation_settings(meta: dict, level: str | None):
         return None
     from quadcbf.safety.config import FilterParams
     from quadcbf.safety.observer import observer_state
-    from quadcbf.vehicle import PRESETS, copy_arrays
+    from quadcbf.vehicle import PRESETS, preset
 
     fields = {k: (bool(v) if k in ("ground", "normalized_cone") else (int(v) if k == "kind" else float(v)))
               for k, v in settings.items() if k in FilterParams._fields}
@@ -245,15 +244,7 @@ def violation_settings(meta: dict, level: str | None):
     name = meta.get("vehicle")
     if level == "rotor" and name not in PRESETS:
         return None
-    return fp, copy_arrays(_preset_arrays(name if name in PRESETS else "iris"))
-
-
-@cache
-def _preset_arrays(name: str):
-    """A preset's VehicleArrays, made once per process (callers get a copy)."""
-    from quadcbf.vehicle import preset
-
-    return preset(name).arrays()
+    return fp, preset(name if name in PRESETS else "iris").arrays()  # a copy of the preset's record, made once
 
 
 def barrier_violations(log: FlightLog, level: str | None) -> dict:
