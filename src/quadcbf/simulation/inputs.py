@@ -109,10 +109,11 @@ def in_loop_reference(trajectory) -> bool:
     return hasattr(trajectory, "reference_into") and hasattr(trajectory, "pieces")
 
 
-def _guidance(scenario: Scenario, reference: np.ndarray) -> tuple[GuidanceParams, GuidanceData]:
+def _guidance(scenario: Scenario, log_reference: np.ndarray, streamed: bool) -> tuple[GuidanceParams, GuidanceData]:
     """Guidance records. A minimum-snap trajectory (one whose table is its pieces' bits: ``reference_into``)
-    is sampled from its pieces by the flight loop at each tick; any other is tabled before the flight into
-    ``reference`` on the flight's clock (the table held; else it is a (0, REF_WIDTH) array): a CSV's
+    is sampled from its pieces by the flight loop at each tick (the table held is then a (0, REF_WIDTH)
+    array); any other is tabled before the flight on the flight's clock, into the log's reference, or for a
+    ``streamed`` flight (whose log holds one row, reused every tick) into a table of its own: a CSV's
     ``sample`` interpolates in other rounding than its pieces, and a trajectory built in code may have only
     ``sample``. The mission's arrays are copied, writable and contiguous whatever the trajectory froze, so
     that every flight's records have one numba type and the flight loop compiles once
@@ -130,9 +131,11 @@ def _guidance(scenario: Scenario, reference: np.ndarray) -> tuple[GuidanceParams
         raise ValueError(f"trajectory.progress = 'path' needs a trajectory the flight loop can sample at any "
                          f"time (minsnap, csv or hover), not a {type(mission).__name__}")
     in_loop = in_loop_reference(mission)
-    table = untabled if in_loop else reference
+    table = untabled
     if not in_loop:
-        reference_table_into(mission, control_times(scenario), reference)
+        times = control_times(scenario)
+        table = np.empty((len(times), REF_WIDTH)) if streamed else log_reference
+        reference_table_into(mission, times, table)
     sampled = none_pieces
     if path or in_loop:
         pieces = mission.pieces()
@@ -162,11 +165,7 @@ def flight_records(scenario: Scenario, filtered: bool, streamed: bool = False,
     n_ticks = control_ticks(scenario.duration_s, scenario.control_hz)
     obstacles = believed_obstacles(scenario)
     log = flight_buffers(1 if streamed else n_ticks, len(obstacles), filtered)
-    # a trajectory the loop does not sample is tabled before the flight: into the log's reference, or for a
-    # streamed (metrics-only) flight into a table of its own (the log holds one row, reused every tick)
-    tabled = not isinstance(scenario.trajectory, WaypointMission) and not in_loop_reference(scenario.trajectory)
-    table = np.empty((n_ticks, REF_WIDTH)) if streamed and tabled else log.reference
-    guide, guide_data = _guidance(scenario, table)
+    guide, guide_data = _guidance(scenario, log.reference, streamed)
     x0 = initial_vector(scenario)
     delay = delay_steps(scenario.sensing.latency_s, scenario.physics_hz)
     fp, bounds = settings if settings is not None else scenario_filter_params(scenario)
