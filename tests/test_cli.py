@@ -235,10 +235,10 @@ def test_readme_python_example_runs_from_another_directory(tmp_path):
 
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory):
-    """One `quadcbf paper` run, with the axes boxes of every plot recorded as it drew them."""
+    """One `quadcbf paper` run, with the axes boxes of every plot recorded as it drew them (in this process)."""
     out = tmp_path_factory.mktemp("paper")
     with recording_axes_boxes() as boxes:
-        result = CliRunner().invoke(main, ["paper", "--out", str(out)])
+        result = CliRunner().invoke(main, ["paper", "--out", str(out), "--workers", "1"])  # drawn here: recorded
     assert result.exit_code == 0, result.output
     return out, result.output, result.stderr, boxes
 

@@ -161,12 +161,39 @@ def test_animations_play_in_real_time_and_say_so(pair):
     frames, playback = frame_plan(s, 20, 600)
     movie = FlightAnimation(s, frames, playback)
     movie.update(30)
-    assert "playback 1x real time" in movie.clock.get_text()
+    k = frames[30]
+    shown = f"t = {s.time_s[k]:.2f} s   clearance {s.clearance_m[k]:+.2f} m   playback 1x real time"
+    assert movie.clock.text() == shown
     labels = [t.get_text() for t in movie.fig.legends[0].get_texts()]
     assert {"reference", "flown", "vehicle centre (red: contact)", "safe radius (obstacle + vehicle)"} <= set(labels)
     # the vehicle is its centre point: touching the dashed outline (obstacle + vehicle radius) is touching
     assert isinstance(movie.vehicle, Line2D) and movie.vehicle.get_marker() == "o"
     np.testing.assert_allclose(movie.vehicle.get_xydata()[0], s.position_m[frames[30], :2])
+
+
+def test_the_clock_line_in_pieces_is_the_line_drawn_at_once(pair):
+    """The clock's fixed words live in the background and only its numbers are redrawn (reporting/clock_line.py):
+    the frame must be the one the whole line, drawn as one text, gives, pixel for pixel."""
+    s = flight_series(pair[1])
+    frames, playback = frame_plan(s, 20, 600)
+    movie = FlightAnimation(s, frames, playback)
+    movie.blit(37)
+    pieces = np.asarray(movie.canvas.buffer_rgba()).copy()
+    line = movie.clock.text()
+    assert line.startswith("t = ") and "clearance" in line
+    movie.clock.static.set_visible(False)
+    for field in movie.clock.fields:
+        field.set_visible(False)
+    movie.ax.text(0.02, 0.97, line, transform=movie.clock.static.get_transform(), va="baseline",
+                  fontproperties=movie.clock.static.get_fontproperties())
+    movie.canvas.draw()
+    whole = np.asarray(movie.canvas.buffer_rgba()).copy()
+    np.testing.assert_array_equal(pieces, whole)
+    movie.ax.texts[-1].set_visible(False)
+    movie.canvas.draw()
+    assert (np.asarray(movie.canvas.buffer_rgba()) != whole).any(axis=2).sum() > 200  # the line's ink is there
+    with pytest.raises(ValueError, match="wider than its field"):
+        movie.clock.set("12345.00", "+0.1")
 
 
 def test_the_side_view_and_the_baseline_are_animated(pair, tmp_path, monkeypatch):

@@ -314,10 +314,14 @@ def animate(source: str, out_dir: Path | None, filter_name: str | None, view: st
               help="Fly every scenario with this [controller] preset: 'lee' (the full geometric law, the "
                    "scenarios' default) or 'pegasus-example' (the law the seed flew: K_i = 1.5, no moment "
                    "feed-forward).")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Processes that draw the plots and animations while the next flights fly (default: the number "
+                   "of cores; 1: drawn in this process). The files are the same for any number.")
 @set_option
 @plot_options
 def paper(out_dir: Path, filters: str, scenario_list: str | None, no_video: bool, no_robust: bool,
-          controller: str | None, sets: tuple[str, ...], formats: str, dpi: int, titles: str) -> None:
+          controller: str | None, workers: int | None, sets: tuple[str, ...], formats: str, dpi: int,
+          titles: str) -> None:
     """Reproduce the seed paper: all scenarios x filters, Tables IV-VI, seven plots per flight, report.html."""
     import time
 
@@ -345,7 +349,7 @@ def paper(out_dir: Path, filters: str, scenario_list: str | None, no_video: bool
         try:
             results = run_paper(out_dir, names, video=not no_video, progress=bar.start, controller=None
                                 if scenarios else controller, scenarios=scenarios, formats=fmts, dpi=dpi,
-                                titles=titles, command=command_line(), robust=not no_robust)
+                                titles=titles, command=command_line(), robust=not no_robust, workers=workers)
         finally:
             bar.close()
     click.echo(format_terminal_tables(results))

@@ -49,6 +49,11 @@ class OutputError(OSError):
     def __str__(self) -> str:
         return f"{self.path}: {self.reason}"
 
+    def __reduce__(self) -> tuple:
+        """Pickled as its own arguments (OSError's would be (errno, reason, path), in another order): a worker
+        process's OutputError reaches the parent as it was raised."""
+        return type(self), (self.path, self.reason, self.errno)
+
 
 def os_reason(exc: OSError) -> str:
     """The operating system's words for an OSError ("No space left on device"), without the path."""

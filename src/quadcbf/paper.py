@@ -7,6 +7,7 @@ rewritten atomically after every flight), so an interrupted campaign keeps what 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future
 from dataclasses import replace
 from pathlib import Path
 
@@ -141,7 +142,8 @@ def run_paper(out_dir: str | Path, filters: Sequence[str] = DEFAULT_FILTERS, plo
               video: bool = True, progress: Callable[[str], None] | None = None,
               controller: str | None = None, scenarios: Sequence[str | Path | Scenario] | None = None,
               overrides: dict | None = None, formats: Sequence[str] = ("png",), dpi: int | None = None,
-              titles: str = "full", command: list[str] | None = None, robust: bool = True) -> list[dict]:
+              titles: str = "full", command: list[str] | None = None, robust: bool = True,
+              workers: int | None = None) -> list[dict]:
     """Fly every scenario with every filter; write results, tables, plots and report.html.
 
     ``robust``: also fly each filter but none with robust = "auto" (robust_filters), as table rows named
@@ -153,12 +155,16 @@ def run_paper(out_dir: str | Path, filters: Sequence[str] = DEFAULT_FILTERS, plo
     preset flown in every scenario instead of the files' own (None: as the files say, the "lee" law). The
     flights of one scenario are plotted on shared axes; every flight (the baseline too) is animated with
     ``video``. ``formats``, ``dpi``, ``titles``: as for ``plot_flights`` (the report always gets PNGs).
+    ``workers``: processes that draw the plots and animations while the next flights fly (reporting/render_pool.py;
+    None: one per core, 1: drawn here, in turn); the files are the same for any number.
+    ``progress(label)`` is called as each flight starts, and once more before waiting for the last drawings.
     Returns the metrics of every flight.
     """
     from quadcbf.campaigns.provenance import provenance
-    from quadcbf.reporting.flight_files import PLOT_FILES, remove_files, save_flight
+    from quadcbf.reporting.flight_files import ANIMATION_FILES, remove_files, save_flight
     from quadcbf.reporting.html_report import write_report
-    from quadcbf.reporting.plots import DPI, plot_flights
+    from quadcbf.reporting.plots import DPI
+    from quadcbf.reporting.render_pool import RenderPool, draw_animation, draw_plots
     from quadcbf.reporting.tables import tables_markdown, write_table_csvs
 
     filters = list(dict.fromkeys(filters))
@@ -167,39 +173,47 @@ def run_paper(out_dir: str | Path, filters: Sequence[str] = DEFAULT_FILTERS, plo
     prov = provenance(command)
     formats = tuple(dict.fromkeys(("png", *formats)))
     flights, results, edge, robust_settings = [], [], {}, {}
-    for scenario in flown_scenarios:
-        logs, dirs = [], []
-        for name in filters:
-            if progress:
-                progress(f"{scenario.name} / {name}")
-            log = simulate(scenario, name)
-            folder = out / safe_folder_name(scenario.name) / safe_folder_name(name)
-            record = save_flight(log, folder, plots=False, video=video, provenance=prov)
-            results.append(record.pop("metrics"))
-            flights.append(record)
-            logs.append(log)
-            dirs.append(folder)
-            write_json_atomic(out / "results.json", results_document(results, flown_scenarios, prov))
-            if scenario.name == "edge_close_obstacle":
-                edge[name] = results[-1]
-        if plots:
-            for folder in dirs:
-                remove_files(folder, PLOT_FILES)
-            drawn = plot_flights(logs, dirs, dpi or DPI, formats, titles)
-            for record, paths in zip(flights[-len(logs):], drawn, strict=True):
-                record["plots"] = {k: str(v) for k, v in paths.items()}
-        for name in robust_filters(scenario, filters) if robust else ():
-            label = name + ROBUST_SUFFIX
-            if progress:
-                progress(f"{scenario.name} / {label}")
-            log = simulate(robust_variant(scenario), name)
-            log.meta["filter"] = label
-            folder = out / safe_folder_name(scenario.name) / safe_folder_name(f"{name}-robust-auto")
-            record = save_flight(log, folder, plots=False, video=False, provenance=prov)
-            results.append(record.pop("metrics"))
-            flights.append(record)
-            robust_settings[scenario.name] = log.meta["robust"]
-            write_json_atomic(out / "results.json", results_document(results, flown_scenarios, prov))
+    drawings: list[tuple[list[dict], str, Future]] = []  # (the flights' records, their key, the drawing)
+    with RenderPool(workers) as pool:
+        for scenario in flown_scenarios:
+            logs, dirs = [], []
+            for name in filters:
+                if progress:
+                    progress(f"{scenario.name} / {name}")
+                log = simulate(scenario, name)
+                folder = out / safe_folder_name(scenario.name) / safe_folder_name(name)
+                record = save_flight(log, folder, plots=False, video=False, provenance=prov)
+                results.append(record.pop("metrics"))
+                flights.append(record)
+                logs.append(log)
+                dirs.append(folder)
+                write_json_atomic(out / "results.json", results_document(results, flown_scenarios, prov))
+                if scenario.name == "edge_close_obstacle":
+                    edge[name] = results[-1]
+                if video:
+                    remove_files(folder, ANIMATION_FILES)
+                    drawings.append(([record], "animation", pool.submit(draw_animation, log, folder / "animation.gif")))
+            if plots:
+                drawings.append((flights[-len(logs):], "plots",
+                                 pool.submit(draw_plots, logs, dirs, dpi or DPI, formats, titles)))
+            for name in robust_filters(scenario, filters) if robust else ():
+                label = name + ROBUST_SUFFIX
+                if progress:
+                    progress(f"{scenario.name} / {label}")
+                log = simulate(robust_variant(scenario), name)
+                log.meta["filter"] = label
+                folder = out / safe_folder_name(scenario.name) / safe_folder_name(f"{name}-robust-auto")
+                record = save_flight(log, folder, plots=False, video=False, provenance=prov)
+                results.append(record.pop("metrics"))
+                flights.append(record)
+                robust_settings[scenario.name] = log.meta["robust"]
+                write_json_atomic(out / "results.json", results_document(results, flown_scenarios, prov))
+        if progress and pool.workers > 1 and drawings:
+            progress("drawing the plots and animations")
+        for records, key, drawing in drawings:
+            drawn = drawing.result()
+            for record, value in zip(records, drawn if key == "plots" else [drawn], strict=True):
+                record[key] = value
     notes = {"What was flown": flown_note(flown_scenarios, controller)}
     if robust_settings:
         notes["The robust rows and their margins"] = robust_note(robust_settings)

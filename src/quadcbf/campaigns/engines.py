@@ -20,9 +20,7 @@ log) on one numba thread: the cores are shared out as processes, one per worker 
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
 import os
-import signal
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -33,6 +31,7 @@ import numba
 from quadcbf.campaigns.chunk import ChunkResult, run_chunk_timed, warm_up
 from quadcbf.campaigns.spec import CampaignSpec, Flight
 from quadcbf.errors import InputError, RunError
+from quadcbf.worker_processes import ignore_interrupts, process_context
 
 ENGINES = ("local", "ray")
 IN_FLIGHT_PER_WORKER = 2
@@ -85,22 +84,13 @@ _WORKER_SPEC: list[CampaignSpec] = []
 
 
 def _init_worker(spec: CampaignSpec) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    ignore_interrupts()
     numba.set_num_threads(1)  # the pool's processes share out the cores
     _WORKER_SPEC[:] = [spec]
 
 
 def _pool_task(flights: Sequence[Flight]) -> ChunkResult:
     return run_chunk_timed(_WORKER_SPEC[0], flights)
-
-
-def _context() -> Any:
-    """forkserver where the platform has it (clean children, fork-free of this process's threads), else spawn."""
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["quadcbf.campaigns.chunk"])  # imported once, in the server, for every worker
-    return context
 
 
 class LocalPool:
@@ -115,7 +105,8 @@ class LocalPool:
 
     def __enter__(self) -> LocalPool:
         warm_up()  # compiles once here if the kernels are not cached yet; the workers then load them
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=_context(), initializer=_init_worker,
+        context = process_context(["quadcbf.campaigns.chunk"])  # imported once, in the server, for every worker
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_init_worker,
                                          initargs=(self.spec,))
         return self
 

@@ -23,6 +23,7 @@ from PIL import Image
 
 from quadcbf.atomic_files import atomic_path
 from quadcbf.errors import OutputError
+from quadcbf.reporting.clock_line import ClockLine
 from quadcbf.reporting.scene import (
     FLOWN_STYLE,
     LEGEND,
@@ -88,6 +89,16 @@ class Mp4Writer(animation.FFMpegWriter):
         self._proc.stdin.write(np.asarray(self.fig.canvas.buffer_rgba()).tobytes())
 
 
+def clock_parts(s: FlightSeries, playback: float) -> list[str | int]:
+    """The frame's clock line (reporting/clock_line.py): the time and, with obstacles, the clearance, in fields
+    as wide as the flight's widest value."""
+    times = (s.t_start_s, s.t_end_s)
+    parts: list[str | int] = ["t = ", max(len(f"{t:.2f}") for t in times), " s"]
+    if s.obstacles:
+        parts += ["   clearance ", max(len(f"{c:+.2f}") for c in (np.min(s.clearance_m), np.max(s.clearance_m))), " m"]
+    return [*parts, f"   playback {playback:.2g}x real time"]
+
+
 def frame_plan(s: FlightSeries, fps: int, max_frames: int, speed: float = 1.0) -> tuple[np.ndarray, float]:
     """(sample index of each frame, playback speed): frames evenly spaced in flight time, ``speed`` times
     real time at ``fps``, sped up further when that would take more than ``max_frames`` frames."""
@@ -146,8 +157,9 @@ class FlightAnimation:
                           label="vehicle centre (red: contact)"), *legend_handles_xy()]
         self.fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.005), ncol=3,
                         **(LEGEND | {"fontsize": 7}))
-        self.clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
-        self.dynamic = [a for p in self.moving for a in (p.body, p.safe)] + [self.path, self.vehicle, self.clock]
+        self.clock = ClockLine(ax, 0.02, 0.97, clock_parts(s, playback))
+        moving = [a for p in self.moving for a in (p.body, p.safe)]
+        self.dynamic = [*moving, self.path, self.vehicle, *self.clock.fields]
         self.background = self._draw_background()
 
     def _draw_background(self):
@@ -170,8 +182,8 @@ class FlightAnimation:
         self.vehicle.set_markeredgecolor("black")
         for patches in self.moving:
             patches.move_to(t)
-        clearance = f"   clearance {s.clearance_m[k]:+.2f} m" if s.obstacles else ""
-        self.clock.set_text(f"t = {t:5.2f} s{clearance}   playback {self.playback:.2g}x real time")
+        values = (f"{t:.2f}", f"{s.clearance_m[k]:+.2f}") if s.obstacles else (f"{t:.2f}",)
+        self.clock.set(*values)
 
     def blit(self, i: int) -> None:
         """Frame i on the canvas: background pixels, then the dynamic artists over them."""
