@@ -109,12 +109,8 @@ def blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, stalled):
     use_cone = fp.kind != KIND_DISTANCE
     m = obstacles.shape[0]  # the ground's row never blocks: a plane has no way round
     geometric = m + (1 if fp.ground else 0)
-    if not stalled:  # the box detour: only worth a look when some box row constrains the command
-        for i in range(m):
-            if obstacles[i][COL_SHAPE] == BOX and row_active(G, b, u, i, geometric):
-                break
-        else:
-            return -1
+    if not stalled and not box_row_active(G, b, u, obstacles, geometric):  # the box detour: only with a box row
+        return -1
     for i in range(m):
         active = row_active(G, b, u, i, geometric)
         if stalled and active:  # the nearest active one: its gap from the tuples (no arrays to allocate)
@@ -143,9 +139,32 @@ def row_active(G, b, u, i, geometric):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, fp):
     """(biased nominal, True) when the filter blocks progress (module docstring), else (w_nom, False).
+
+    Inlined into the filter, the common case (not stalled, not pinned on the ground, no box row active: no
+    obstacle can block) returns before a call that would copy the filter's records (biased_nominal does the rest).
+    """
+    m = obstacles.shape[0]
+    on_ground = fp.ground and row_active(G, b, u, m, m + 1)
+    if not (is_stalled(u, w_nom) or on_ground or box_row_active(G, b, u, obstacles, m + (1 if fp.ground else 0))):
+        return w_nom, False
+    return biased_nominal(x, t, w_nom, G, u, b, obstacles, fp, on_ground)
+
+
+@njit(cache=True, inline="always")
+def box_row_active(G, b, u, obstacles, geometric):
+    """Whether the row of some box is active at u (in any block of rows)."""
+    for i in range(obstacles.shape[0]):  # noqa: SIM110  (a loop: numba compiles no generator for any())
+        if obstacles[i][COL_SHAPE] == BOX and row_active(G, b, u, i, geometric):
+            return True
+    return False
+
+
+@njit(cache=True)
+def biased_nominal(x, t, w_nom, G, u, b, obstacles, fp, on_ground):
+    """tie_break_nominal past its common case; on_ground: the ground's row is active at u.
 
     Spheres and cylinders: w_nom + s d with s = min(TIE_BREAK_GAIN |w_nom|, TIE_BREAK_MAX_M_S) and d from
     tie_break_direction. Boxes: the component of w_nom along the face direction d (box.face_bias) raised
@@ -155,8 +174,6 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, fp):
     pass below, measured in the test campaign); the bias then loses any downward part (it knows the
     ground: under an obstacle close to the ground the way round is over or beside it, not under).
     """
-    m = obstacles.shape[0]
-    on_ground = fp.ground and row_active(G, b, u, m, m + 1)
     best = blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, is_stalled(u, w_nom) or on_ground)
     if best < 0:
         return w_nom, False  # not a copy: the caller re-solves only on a tie-break
