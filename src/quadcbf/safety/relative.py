@@ -57,7 +57,7 @@ def relative_state(q, q_dot, obstacle, t, safe_extra_m, use_cone):
     return V.arr(p_rel), V.arr(v_rel), matrix_array(P), radius, fallback
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def relative_tuples(q, q_dot, obstacle, t, safe_extra_m, use_cone):
     """relative_state with p_rel and v_rel as 3-tuples and P as a row-major 9-tuple: what the rows use every
     tick, so that spheres and cylinders allocate nothing (the arithmetic is the arrays' own, entry by entry)."""
@@ -107,14 +107,14 @@ def matrix_array(P):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def matrix_vector(P, g):
     """P g for a row-major 9-tuple P and a 3-vector g (the sums in math3d.mv3's order)."""
     return (P[0] * g[0] + P[1] * g[1] + P[2] * g[2], P[3] * g[0] + P[4] * g[1] + P[5] * g[2],
             P[6] * g[0] + P[7] * g[1] + P[8] * g[2])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fallback_direction(obstacle):
     """A direction (3-tuple) for the degenerate case q at the obstacle point: perpendicular to a cylinder's
     axis, else e1. A tuple, so the rows allocate nothing for it on the ticks that do not need it."""

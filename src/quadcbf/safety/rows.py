@@ -108,7 +108,7 @@ def geometry(q, q_dot, obstacles, i, t, extra_m, use_cone, fp):
     return ground_relative_tuples(q, q_dot, fp.ground_z_m)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def barrier_row(q, q_dot, obstacles, i, t, fp, lift_m, use_cone, kappa, robust):
     """(P g, c0, h, inside) of obstacle i (or the ground) with the declared errors' inflation (and ``lift_m``,
     the rotor level's offset l), and the worst-case cost subtracted from c0 when ``robust`` (never from an
