@@ -25,7 +25,7 @@ from quadcbf.safety.robust import extra_radius, relative_speed
 from quadcbf.safety.rows import barrier_row, offset_point_dynamics, own_kappa
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def barrier_values(x, t, obstacles, fp, veh, rotor_level, b_out, g_out):
     """(b, |g|) of one state x at time t against every obstacle, into b_out and g_out (m,) (barrier_series)."""
     use_cone = fp.kind != KIND_DISTANCE or rotor_level

@@ -106,7 +106,7 @@ def stats_start(st):
         pairwise_start(st.sums_int, st.sums_float, s, st.n_ticks)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _hist_bin(c):
     """Histogram bin of a cycle count: exact below 64, else 64 sub-bins per octave."""
     if c < 64:
@@ -119,7 +119,7 @@ def _hist_bin(c):
     return min((e - 5) * 64 + ((c >> (e - 6)) & 63), HIST_BINS - 1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tracking(st, x, x_hat, ref):
     """Tracking error, speed, tilt and estimate error of one tick (metrics._metrics' first block)."""
     e0, e1, e2 = x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]
@@ -135,7 +135,7 @@ def _tracking(st, x, x_hat, ref):
     st.acc[A_MAX_EST] = max(st.acc[A_MAX_EST], est)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clearances(st, k, x, t):
     """Clearance to every obstacle and the ground; the first tick of contact."""
     contact = False
@@ -155,7 +155,7 @@ def _clearances(st, k, x, t):
         st.cnt[C_CONTACT] = k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _commands(st, cmd, flags, cycles, filtered):
     """Flags, the filter's corrections (metrics.corrections) and its time."""
     st.cnt[C_CHANGED] += int(flags[0])
@@ -172,7 +172,7 @@ def _commands(st, cmd, flags, cycles, filtered):
         st.hist[_hist_bin(cycles)] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _violations(st, k, x_hat, t, active):
     """The flown h' + kappa h on the ticks whose row was active (safety/violation.py, one tick behind)."""
     per = st.per_obstacle
@@ -248,7 +248,7 @@ def _keep_candidate(st, bound, k, i, j, state, row):
     st.cnt[C_CANDIDATES] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rotor_discs(st, k, state, row, t):
     """One tick of rotor_clearance.min_rotor_gap, streamed (module docstring)."""
     rotors, radius = st.rotor_positions.shape[0], st.rotor_radius_m
