@@ -159,7 +159,7 @@ def control_step(x, ref_row, v_cmd, gains, veh):
     return rotor, thrusts, f, V.arr(M)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def control_step_into(x, ref_row, v_cmd, gains, veh, rotor_out, thrusts_out):
     """control_step into the flight's buffers ``rotor_out`` and ``thrusts_out`` (4,); returns (f, M 3-tuple).
     The law's arithmetic runs on tuples and scalars: no heap allocation in the tick."""

@@ -146,7 +146,7 @@ def orthonormalize_state(x):
     x[12], x[13], x[14] = 0.5 * (a2 + bc2 / det), 0.5 * (b2 + ca2 / det), 0.5 * (c2 + ab2 / det)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rk4_step_into(x, rotor_cmd, dt, veh, forcing, scratch, target):
     """rk4_step_forced in place: x (22,) becomes the state after the step; ``scratch`` (rk4_scratch) and
     ``target`` (4,) are work space. No allocation; the same arithmetic, so the same numbers to the last bit."""

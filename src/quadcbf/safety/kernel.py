@@ -334,7 +334,7 @@ def velocity_filter(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_out, ac
                                 velocity_work(obstacles.shape[0], fp))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def velocity_filter_into(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_out, active_out, flags_out, work):
     """velocity_filter on the flight's VelocityWork ``work``; returns (u, slack) with u = work.u (the next call
     overwrites it). Allocates nothing unless the tie-break biases the nominal."""

@@ -274,7 +274,7 @@ def _rotor_discs(st, k, state, row, t):
             st.acc[A_ROTOR] = min(st.acc[A_ROTOR], hub)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def accumulate(st, k, log, row, filtered):
     """Fold tick k (its state, estimate, reference, command and filter outcome in buffer row ``row``) into st."""
     x, x_hat, ref = log.state[row], log.estimate[row], log.reference[row]

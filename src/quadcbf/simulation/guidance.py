@@ -189,7 +189,7 @@ def _waypoint_reference(x_hat, x_true, gp, gd, gs, ref_out, v_nom_out):
         gs.e_x[a] = x_hat[a] - gs.point[a]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def guidance_tick(k, t, x_hat, x_true, gains, gp, gd, gs, obstacles, known, safe_extra_m, ref_out, v_nom_out):
     """Write the tick's reference row and nominal velocity; keeps gs.e_x for the integral's update.
 
