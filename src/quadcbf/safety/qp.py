@@ -64,7 +64,7 @@ def _qr_rebuild(A, act, k, nv, Q, R) -> None:
             Q[j, c] /= nrm
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _dual_active_set(x0, A, bb, use, nr, nv, scale, tol_dep, maxit, x, Q, R, act, u, d, r, z):
     """Goldfarb-Idnani dual active-set projection of x0 onto {y: A[i] y <= bb[i] for used rows i}.
 
@@ -289,7 +289,7 @@ def qp_workspace(m, n):
                   np.empty((6, nvm)), np.empty(nrm_, dtype=np.bool_), np.empty(nvm, dtype=np.int64))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def solve_projection_qp_into(x_nom, G, b, lo, hi, slack_weight, out, work):
     """solve_projection_qp with its result written into ``out`` (n,) and the workspace ``work`` (a QPWork from
     qp_workspace, for at least these m rows, on these n variables); returns (status, slack)."""
