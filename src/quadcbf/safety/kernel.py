@@ -347,10 +347,14 @@ def velocity_filter_into(x, t, v_nom, a_d, obstacles, known, fp, kv_over_m, h_ou
     speed_box(x, a_d, fp, kv_over_m, lo, hi)  # this tick's (the tilt box moves with the velocity)
     for i in range(h_out.shape[0]):  # not h_out[:] = ...: numba's slice assignment allocates a copy
         h_out[i] = h[i]
-    status, slack = solve_projection_qp_into(v_nom, G, b, lo, hi, fp.slack_weight, u, work.qp)
-    biased, tie = tie_break_nominal(x, t, v_nom, G, u, b, obstacles, fp)
-    if tie:
-        status, slack = solve_projection_qp_into(biased, G, b, lo, hi, fp.slack_weight, u, work.qp)
+    target, tie = v_nom, False
+    for attempt in range(2):  # the nominal, then a biased nominal on a tie-break; one call site of the inlined QP
+        status, slack = solve_projection_qp_into(target, G, b, lo, hi, fp.slack_weight, u, work.qp)
+        if attempt == 1:
+            break
+        target, tie = tie_break_nominal(x, t, v_nom, G, u, b, obstacles, fp)
+        if not tie:
+            break
     mark_outcome(G, b, u, v_nom, inside, status, tie, active_out, flags_out)
     remember_command(fp, x[3:6], u, a_d, kv_over_m)
     return u, slack

@@ -339,38 +339,44 @@ def solve_projection_qp_into(x_nom, G, b, lo, hi, slack_weight, out, work):
     _fill_box(lo, hi, n, n, m, A, bb, use)
     nr = m + 2 * n
     maxit = 10 * (nr + nvm) + 20
-    code = 1
-    if not hard_infeasible:
-        code, _ = _dual_active_set(x0, A, bb, use, nr, n, scale, TOL_DEP, maxit, x, Q, R, act, vec[2],
-                                   vec[3], vec[4], vec[5])
-    slack = 0.0
-    status = STATUS_SOLVED if code == 0 else STATUS_MAX_ITER
-    if code == 1:
-        # Relaxed problem in (x, s'), s' = sqrt(w) s: rows [G_i, -1/sqrt(w)] <= b_i, box, -s' <= 0.
-        isw = 1.0 / np.sqrt(slack_weight)
-        tol_dep = TOL_DEP  # lowered below the smallest unit slack entry: rows [G_i, -eps] and
-        row = np.empty(nvm)  # [-G_i, -eps] differ by ~eps and must not look dependent
-        for i in range(m):
-            for c in range(n):
-                row[c] = G[i, c]
-            row[n] = -isw
-            nrm = _unit_row(row, A[i])
-            tol_dep = max(min(tol_dep, 1e-3 * isw / nrm), 1e-14)
-            bb[i] = b[i] / nrm
-            zero_g = True
-            for c in range(n):
-                zero_g = zero_g and G[i, c] == 0.0
-            use[i] = b[i] != np.inf and not (zero_g and b[i] >= 0.0)  # else implied by s' >= 0
-        _fill_box(lo, hi, n, nvm, m, A, bb, use)
-        for c in range(nvm):
-            A[nr, c] = 0.0
-        A[nr, n] = -1.0
-        bb[nr] = 0.0
-        use[nr] = True
-        code, _ = _dual_active_set(x0, A, bb, use, nr + 1, nvm, scale, tol_dep, maxit, x, Q, R, act,
-                                   vec[2], vec[3], vec[4], vec[5])
-        status = STATUS_RELAXED if code == 0 else STATUS_MAX_ITER
-        slack = max(x[n], 0.0) * isw
+    code, status, slack = 1, STATUS_MAX_ITER, 0.0
+    rows, cols, tol_dep, isw = nr, n, TOL_DEP, 0.0
+    for phase in range(2):  # the hard problem, then, if it is infeasible, the relaxed one: one call site
+        relaxed = phase == 1
+        if relaxed:
+            if code != 1:
+                break
+            # Relaxed problem in (x, s'), s' = sqrt(w) s: rows [G_i, -1/sqrt(w)] <= b_i, box, -s' <= 0.
+            isw = 1.0 / np.sqrt(slack_weight)
+            tol_dep = TOL_DEP  # lowered below the smallest unit slack entry: rows [G_i, -eps] and
+            row = np.empty(nvm)  # [-G_i, -eps] differ by ~eps and must not look dependent
+            for i in range(m):
+                for c in range(n):
+                    row[c] = G[i, c]
+                row[n] = -isw
+                nrm = _unit_row(row, A[i])
+                tol_dep = max(min(tol_dep, 1e-3 * isw / nrm), 1e-14)
+                bb[i] = b[i] / nrm
+                zero_g = True
+                for c in range(n):
+                    zero_g = zero_g and G[i, c] == 0.0
+                use[i] = b[i] != np.inf and not (zero_g and b[i] >= 0.0)  # else implied by s' >= 0
+            _fill_box(lo, hi, n, nvm, m, A, bb, use)
+            for c in range(nvm):
+                A[nr, c] = 0.0
+            A[nr, n] = -1.0
+            bb[nr] = 0.0
+            use[nr] = True
+            rows, cols = nr + 1, nvm
+        elif hard_infeasible:
+            continue
+        code, _ = _dual_active_set(x0, A, bb, use, rows, cols, scale, tol_dep, maxit, x, Q, R, act, vec[2], vec[3],
+                                   vec[4], vec[5])
+        if relaxed:
+            status = STATUS_RELAXED if code == 0 else STATUS_MAX_ITER
+            slack = max(x[n], 0.0) * isw
+        else:
+            status = STATUS_SOLVED if code == 0 else STATUS_MAX_ITER
     for j in range(n):
         out[j] = min(max(x[j], lo[j]), hi[j])
     return status, slack

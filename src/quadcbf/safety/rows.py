@@ -178,14 +178,15 @@ def velocity_rows_into(x, t, a_d, obstacles, fp, kv_over_m, G, b, h, inside):
         alpha = (beta * (kv_over_m * v[0] - a_d[0]), beta * (kv_over_m * v[1] - a_d[1]),
                  beta * (kv_over_m * v[2] - a_d[2]) + (1.0 - beta) * GRAVITY_M_S2)
         for i in range(geometric):
+            # one call site (barrier_row is inlined): the filter's own row, or the robust distance row
+            kappa = row_kappa(i, m, fp, own_kappa(fp)) if own else fp.robust_kappa
+            gP, c0, hi, ins = barrier_row(p, v, obstacles, i, t, fp, 0.0, use_cone and own, kappa,
+                                          robust_own if own else True)
             if own:
-                gP, c0, hi, ins = barrier_row(p, v, obstacles, i, t, fp, 0.0, use_cone,
-                                              row_kappa(i, m, fp, own_kappa(fp)), robust_own)
                 if block == 0:
                     h[i], inside[i] = hi, ins
                 rhs = dot3(gP, alpha) - dot3(gP, d_hat) + c0  # the cone's v' with the estimated disturbance
             else:
-                gP, c0, _, _ = barrier_row(p, v, obstacles, i, t, fp, 0.0, False, fp.robust_kappa, True)
                 rhs = dot3(gP, alpha) + c0  # the robust distance row pays for every d in the set instead
             k = block * geometric + i
             G[k, 0], G[k, 1], G[k, 2] = V.scale(beta * kv_over_m, gP)
@@ -263,13 +264,10 @@ def rotor_rows_into(x, t, obstacles, fp, veh, G, b, h, inside, Gq, H, RJ):
     for block in range(blocks):  # a_rel = -a0 - beta G_q f
         own, beta = block_spec(block, fp)
         for i in range(geometric):
-            if own:
-                gP, c0, hi, ins = barrier_row(q, q_dot, obstacles, i, t, fp, lift, True,
-                                              row_kappa(i, m, fp, fp.kappa), False)
-                if block == 0:
-                    h[i], inside[i] = hi, ins
-            else:
-                gP, c0, _, _ = barrier_row(q, q_dot, obstacles, i, t, fp, lift, False, fp.robust_kappa, True)
+            kappa = row_kappa(i, m, fp, fp.kappa) if own else fp.robust_kappa  # one call site, as above
+            gP, c0, hi, ins = barrier_row(q, q_dot, obstacles, i, t, fp, lift, own, kappa, not own)
+            if own and block == 0:
+                h[i], inside[i] = hi, ins
             k = block * geometric + i
             for j in range(4):
                 G[k, j] = beta * (gP[0] * Gq[0, j] + gP[1] * Gq[1, j] + gP[2] * Gq[2, j])
