@@ -103,14 +103,13 @@ def blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, stalled):
     """The obstacle whose deadlock to break, or -1: when the command is stalled, the nearest obstacle whose
     row (in any block of rows.row_count) is active at u; else the nearest box whose face hides the nominal's
     target (box.hides_target), provided its row is active (one box at a time: a farther box's active row
-    does not take over)."""
+    does not take over). Called only when the command is stalled or some box's row is active
+    (tie_break_nominal's common case has returned before)."""
     best, best_gap = -1, np.inf
     q, q_dot = x[0:3], x[3:6]
     use_cone = fp.kind != KIND_DISTANCE
     m = obstacles.shape[0]  # the ground's row never blocks: a plane has no way round
     geometric = m + (1 if fp.ground else 0)
-    if not stalled and not box_row_active(G, b, u, obstacles, geometric):  # the box detour: only with a box row
-        return -1
     for i in range(m):
         active = row_active(G, b, u, i, geometric)
         if stalled and active:  # the nearest active one: its gap from the tuples (no arrays to allocate)
@@ -148,9 +147,10 @@ def tie_break_nominal(x, t, w_nom, G, u, b, obstacles, fp):
     """
     m = obstacles.shape[0]
     on_ground = fp.ground and row_active(G, b, u, m, m + 1)
-    if not (is_stalled(u, w_nom) or on_ground or box_row_active(G, b, u, obstacles, m + (1 if fp.ground else 0))):
+    blocked = is_stalled(u, w_nom) or on_ground
+    if not (blocked or box_row_active(G, b, u, obstacles, m + (1 if fp.ground else 0))):
         return w_nom, False
-    return biased_nominal(x, t, w_nom, G, u, b, obstacles, fp, on_ground)
+    return biased_nominal(x, t, w_nom, G, u, b, obstacles, fp, blocked, on_ground)
 
 
 @njit(cache=True, inline="always")
@@ -163,8 +163,9 @@ def box_row_active(G, b, u, obstacles, geometric):
 
 
 @njit(cache=True)
-def biased_nominal(x, t, w_nom, G, u, b, obstacles, fp, on_ground):
-    """tie_break_nominal past its common case; on_ground: the ground's row is active at u.
+def biased_nominal(x, t, w_nom, G, u, b, obstacles, fp, blocked, on_ground):
+    """tie_break_nominal past its common case (blocked: the command is stalled or on_ground; else a box's row
+    is active); on_ground: the ground's row is active at u.
 
     Spheres and cylinders: w_nom + s d with s = min(TIE_BREAK_GAIN |w_nom|, TIE_BREAK_MAX_M_S) and d from
     tie_break_direction. Boxes: the component of w_nom along the face direction d (box.face_bias) raised
@@ -174,7 +175,7 @@ def biased_nominal(x, t, w_nom, G, u, b, obstacles, fp, on_ground):
     pass below, measured in the test campaign); the bias then loses any downward part (it knows the
     ground: under an obstacle close to the ground the way round is over or beside it, not under).
     """
-    best = blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, is_stalled(u, w_nom) or on_ground)
+    best = blocking_obstacle(x, t, w_nom, G, u, b, obstacles, fp, blocked)
     if best < 0:
         return w_nom, False  # not a copy: the caller re-solves only on a tie-break
     if on_ground and fp.normalized_cone:  # robust settings: pinned under a lying cylinder, that one decides

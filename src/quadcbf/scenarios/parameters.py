@@ -20,12 +20,34 @@ from quadcbf.scenarios.model import Scenario
 __all__ = ["jsonable", "mission_parameters", "scenario_parameters"]
 
 
+_FIELD_NAMES: dict[type, tuple[str, ...] | None] = {}
+"""Per class: its dataclass field names, its named-tuple fields, or None (looked up once per class)."""
+
+
+def _field_names(cls: type) -> tuple[str, ...] | None:
+    try:
+        return _FIELD_NAMES[cls]
+    except KeyError:
+        if dataclasses.is_dataclass(cls):
+            names: tuple[str, ...] | None = tuple(f.name for f in dataclasses.fields(cls))
+        elif issubclass(cls, tuple) and hasattr(cls, "_asdict"):
+            names = tuple(cls._fields)
+        else:
+            names = None
+        _FIELD_NAMES[cls] = names
+        return names
+
+
 def jsonable(value: Any) -> Any:
     """``value`` as strict JSON data: dataclasses and named tuples as objects, arrays as lists."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, tuple) and hasattr(value, "_asdict"):
-        return {k: jsonable(v) for k, v in value._asdict().items()}
+    cls = type(value)
+    if cls is float:  # the commonest leaves first, by exact class (a flight's meta is built per flight)
+        return value if math.isfinite(value) else str(value)
+    if cls is str or cls is int or cls is bool or value is None:
+        return value
+    names = _field_names(cls)
+    if names is not None:
+        return {name: jsonable(getattr(value, name)) for name in names}
     if isinstance(value, dict):
         return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -39,7 +61,7 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, (float, np.floating)):
         v = float(value)
         return v if math.isfinite(v) else str(v)
-    if value is None or isinstance(value, str):
+    if isinstance(value, str):
         return value
     if isinstance(value, Path):
         return str(value)

@@ -148,12 +148,16 @@ def _guidance(scenario: Scenario, log_reference: np.ndarray, streamed: bool) -> 
 
 
 def flight_buffers(n_ticks: int, n_obstacles: int, filtered: bool) -> FlightBuffers:
-    """Zeroed log buffers; barriers NaN for a flight without a filter (no barrier is evaluated)."""
+    """The log buffers. The estimate, reference, command and wind rows are left unset (np.empty): both flight
+    loops write each of them at every tick before anything reads it (tick.py), and zeroing 3.5 MB that is then
+    overwritten cost a 10 s flight 0.3 ms (the allocator hands back used memory, which calloc must clear).
+    The state stays zeroed (a kernel's arithmetic failure finds its last tick from it: runner), and so do the
+    filter's outcome columns, which only a filter writes; barriers NaN for a flight without a filter."""
     barrier = np.zeros((n_ticks, n_obstacles)) if filtered else np.full((n_ticks, n_obstacles), np.nan)
-    return FlightBuffers(np.zeros((n_ticks, STATE_SIZE)), np.zeros((n_ticks, STATE_SIZE)),
-                         np.zeros((n_ticks, REF_WIDTH)), np.zeros((n_ticks, CMD_WIDTH)), barrier,
+    return FlightBuffers(np.zeros((n_ticks, STATE_SIZE)), np.empty((n_ticks, STATE_SIZE)),
+                         np.empty((n_ticks, REF_WIDTH)), np.empty((n_ticks, CMD_WIDTH)), barrier,
                          np.zeros((n_ticks, n_obstacles), dtype=np.bool_), np.zeros((n_ticks, N_FLAGS)),
-                         np.zeros(n_ticks, dtype=np.int64), np.zeros((n_ticks, 3)))
+                         np.zeros(n_ticks, dtype=np.int64), np.empty((n_ticks, 3)))
 
 
 def flight_records(scenario: Scenario, filtered: bool, streamed: bool = False,

@@ -89,10 +89,10 @@ def state_problem(x: np.ndarray) -> str:
 
 
 def with_filter(scenario: Scenario, filter_name: str | None = None, solver: str | None = None) -> Scenario:
-    """The scenario with its [safety] filter and/or solver replaced (the scenario itself when neither is given)."""
-    if filter_name is None and solver is None:
-        return scenario
+    """The scenario with its [safety] filter and/or solver replaced (the scenario itself when neither changes)."""
     safety = scenario.safety
+    if (filter_name is None or filter_name == safety.filter) and (solver is None or solver == safety.solver):
+        return scenario
     if filter_name is not None:
         safety = replace(safety, filter=filter_name)
     if solver is not None:
@@ -396,8 +396,10 @@ def flight_meta(scenario: Scenario, label: str, level: str | None, builtin_filte
 
 
 def mission_goal(scenario: Scenario) -> np.ndarray:
-    """Where the mission ends: the last waypoint, or the trajectory's final position."""
+    """Where the mission ends: its ``goal_m`` (a waypoint mission's last waypoint, a minimum-snap trajectory's
+    final position), else the trajectory's position at its end."""
     mission = scenario.trajectory
-    if isinstance(mission, WaypointMission):
-        return mission.goal_m
+    goal = getattr(mission, "goal_m", None)
+    if goal is not None:
+        return goal
     return np.asarray(mission.sample(mission.duration_s).position, dtype=float).reshape(3)

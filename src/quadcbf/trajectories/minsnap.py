@@ -209,7 +209,9 @@ class MinimumSnap:
         self._by_power = np.ascontiguousarray(shifted.reshape(T.shape[0], 3 * N_DERIVATIVES, N_COEFFS)
                                               .transpose(0, 2, 1))
         self._breaks: list[float] = self.breaks_s.tolist()
-        for arr in (self.waypoints, self.durations_s, self.breaks_s, self.coefficients):
+        # Where it ends: sample(duration_s).position, the same bits (the last waypoint, to rounding).
+        self.goal_m: np.ndarray = self._derivatives_scalar(self._breaks[-1])[0].copy()
+        for arr in (self.waypoints, self.durations_s, self.breaks_s, self.coefficients, self.goal_m):
             arr.setflags(write=False)
 
     @property

@@ -41,10 +41,10 @@ def sample_pieces(breaks, coeffs, t, out):
     tau = tc - breaks[lo]
     degree = coeffs.shape[2] - 1
     for c in range(REF_WIDTH):
-        value = coeffs[lo, c, degree]
-        for k in range(degree - 1, -1, -1):
-            value = value * tau + coeffs[lo, c, k]
-        out[c] = value
+        out[c] = coeffs[lo, c, degree]
+    for k in range(degree - 1, -1, -1):  # power outermost: the entries' Horner chains side by side, not one
+        for c in range(REF_WIDTH):      # after another (each entry's arithmetic, and so its bits, the same)
+            out[c] = out[c] * tau + coeffs[lo, c, k]
     if t < 0.0 or t > end:
         for c in range(REF_VEL, REF_SNAP + 3):
             out[c] = 0.0
