@@ -89,7 +89,10 @@ def assert_our_numbers(r: dict) -> None:
         assert c[key]["flown"] == 8 and c[key]["errors"] == 0 and c[key]["flights_per_s"] > 0
         assert c[key]["steps_per_s"] == pytest.approx(c["baseline"]["steps"] / c[key]["steady_s"])
     assert c["one_worker"]["workers"] == 1 and c["all_cores"]["workers"] == c["cores"]
-    assert c["overhead"] > 0 and c["overhead_split_ms"]["loop"] > 0
+    assert c["overhead"] > 0 and c["baseline"]["simulate_metrics"]["flights_per_s"] > 0
+    split = c["overhead_split_ms"]  # a campaign flight's parts, from passes flying the same flights the same way
+    assert set(split) == {"loop", "simulate_setup", "campaign"} and split["loop"] > 0 and split["simulate_setup"] > 0
+    assert sum(split.values()) == pytest.approx(1e3 * c["one_worker"]["chunk_s"] / c["one_worker"]["flown"])
     imp = r["imperfect"]
     for name in ("perfect", "imperfect", "imperfect_robust"):
         assert_stats(imp["loop_wall_s"][name], "s")
@@ -107,6 +110,12 @@ def assert_our_numbers(r: dict) -> None:
     for key in ("one_thread", "all_threads"):
         assert batch[key]["vehicle_steps_per_s"] > 0 and batch[key]["kernel_s"] <= batch[key]["wall_s"]
     assert batch["all_processes"] is None  # quick mode does not start processes
+    assert batch["rounds"] == 2  # alternating 1-thread and all-thread passes, medians of each
+    for key in ("one_thread", "all_threads"):
+        walls = batch[key]["walls_s"]
+        assert len(walls) == 2 and batch[key]["wall_s"] == pytest.approx(sum(walls) / 2)
+    ratios = [o / e for o, e in zip(batch["one_thread"]["walls_s"], batch["all_threads"]["walls_s"], strict=True)]
+    assert batch["threads_speedup"] == pytest.approx(sum(ratios) / 2)
     targets = {t["key"]: t for t in r["targets"]}
     assert set(targets) == TARGET_KEYS
     assert targets["imperfect_loop_ratio"]["value"] == imp["loop_ratio_imperfect_vs_perfect"]

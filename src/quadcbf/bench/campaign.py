@@ -5,8 +5,8 @@ Rates are flights and vehicle-steps (physics steps) per second of steady flying:
 ``steady_s`` (from when its first chunk started flying, so the workers' one-off kernel load is out) and,
 for the baseline, a plain loop of ``simulate()`` calls over the same, already built, Scenarios. The
 per-flight overhead is the time a chunk spends outside the compiled flight loops (building and
-validating the scenario, simulate's set-up, metrics, the row) over the loop time, on 1 worker, split
-into its parts from the baseline loops.
+validating the scenario, the flight's set-up, metrics, the row) over the loop time, on 1 worker, split
+into its parts with a one-at-a-time simulate_metrics() pass over the same flights.
 """
 
 from __future__ import annotations
@@ -37,12 +37,13 @@ def _rates(flights: int, steps: int, seconds: float) -> dict[str, float | None]:
 
 
 def baseline(spec) -> dict[str, Any]:
-    """The same flights as one-at-a-time simulate() calls (Scenarios built beforehand, not timed), and again
-    with flight_metrics() on each log."""
+    """The same flights as one-at-a-time calls (Scenarios built beforehand, not timed): simulate(), simulate()
+    with flight_metrics() on each log, and simulate_metrics() (metrics without a log: a campaign flight's loop
+    and set-up, one flight at a time)."""
     from quadcbf.campaigns.chunk import prepare, warm_up
     from quadcbf.scenarios.model import Scenario
     from quadcbf.simulation.metrics import flight_metrics
-    from quadcbf.simulation.runner import simulate
+    from quadcbf.simulation.runner import simulate, simulate_metrics
 
     warm_up()
     scenarios = [sc for _, sc in prepare(spec, [spec.flight(i) for i in range(spec.n_flights)])
@@ -55,9 +56,13 @@ def baseline(spec) -> dict[str, Any]:
     for sc in scenarios:
         flight_metrics(simulate(sc))
     with_metrics = time.perf_counter() - start
-    return {"flights": len(scenarios), "steps": steps, "loop_s": loop_s,
+    start = time.perf_counter()
+    streamed_loop_s = sum(simulate_metrics(sc)["loop_time_s"] for sc in scenarios)
+    metrics_only = time.perf_counter() - start
+    return {"flights": len(scenarios), "steps": steps, "loop_s": loop_s, "streamed_loop_s": streamed_loop_s,
             "simulate": _rates(len(scenarios), steps, alone),
-            "simulate_and_metrics": _rates(len(scenarios), steps, with_metrics)}
+            "simulate_and_metrics": _rates(len(scenarios), steps, with_metrics),
+            "simulate_metrics": _rates(len(scenarios), steps, metrics_only)}
 
 
 def _campaign(spec, folder: Path, engine: str, workers: int) -> dict[str, Any]:
@@ -113,12 +118,12 @@ def _ratio(a: float | None, b: float | None) -> float | None:
 
 
 def overhead_split(base: dict[str, Any], one: dict[str, Any]) -> dict[str, float]:
-    """Milliseconds per flight: the compiled loop, simulate's own set-up around it, flight_metrics, and the
-    campaign's part (field, overrides, validation, row) from the 1-worker run."""
+    """Milliseconds per flight of a campaign flight (metrics without a log): its compiled loop, the set-up and
+    metrics around it (simulate_metrics one at a time, less its loop), and the campaign's own part (the field,
+    the overrides, validation, the batch's grouping, the row: the 1-worker run's chunk time less
+    simulate_metrics'). Both passes fly the same flights the same way; only their timing differs."""
     n = max(base["flights"], 1)
-    loop = base["loop_s"] / n
-    simulate = base["simulate"]["seconds"] / n
-    metrics = base["simulate_and_metrics"]["seconds"] / n
+    loop = base["streamed_loop_s"] / n
+    metrics_only = base["simulate_metrics"]["seconds"] / n
     chunk = one["chunk_s"] / max(one["flown"], 1)
-    return {"loop": 1e3 * loop, "simulate_setup": 1e3 * (simulate - loop), "metrics": 1e3 * (metrics - simulate),
-            "campaign": 1e3 * (chunk - metrics)}
+    return {"loop": 1e3 * loop, "simulate_setup": 1e3 * (metrics_only - loop), "campaign": 1e3 * (chunk - metrics_only)}

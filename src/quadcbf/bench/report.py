@@ -158,7 +158,10 @@ def _batch(results: dict) -> list[str]:
                  "not run (quick mode)", "-", _ratio(b["processes_speedup"])])
     lines = [f"### Batch: {b['flights']} C3BF 3-obstacle flights of {b['flight_s']:g} s (vehicle-steps/s)", ""]
     lines += _table(["how", "end to end", "compiled call only", "vs 1 thread"], rows)
-    lines.append(f"{b['steps']:,} physics steps; faster on all cores: {b['faster'] or '-'}.")
+    rounds = b.get("rounds", 1)
+    how = (f"medians of {rounds} alternating rounds, each speed-up the median of the rounds' own ratios"
+           if rounds > 1 else "one round")
+    lines.append(f"{b['steps']:,} physics steps ({how}); faster on all cores: {b['faster'] or '-'}.")
     return [*lines, ""]
 
 
@@ -226,7 +229,9 @@ def _campaign(results: dict) -> list[str]:
     base = c["baseline"]
     rows = [[label, _num(base[key]["flights_per_s"]), _num(base[key]["steps_per_s"]), "-"]
             for key, label in (("simulate", "one at a time, simulate()"),
-                               ("simulate_and_metrics", "one at a time, simulate() + flight_metrics()"))]
+                               ("simulate_and_metrics", "one at a time, simulate() + flight_metrics()"),
+                               ("simulate_metrics", "one at a time, simulate_metrics() (no log)"))
+            if key in base]
     for key, label in (("one_worker", "campaign, 1 worker (in process)"),
                        ("all_cores", f"campaign, {c['cores']} worker processes"),
                        ("ray", f"campaign, Ray ({c['cores']} CPUs, local instance)")):
@@ -241,8 +246,8 @@ def _campaign(results: dict) -> list[str]:
     overhead = "-" if c["overhead"] is None else f"{100 * c['overhead']:.0f}%"
     lines.append(f"{c['flights']} flights, {base['steps']:,} physics steps. Scaling {_ratio(c['scaling'])}, Ray vs "
                  f"local {_ratio(c['ray_vs_local'])}; per-flight overhead outside the compiled loop on 1 worker "
-                 f"{overhead} of the loop time (ms per flight: loop {split['loop']:.2f}, simulate set-up "
-                 f"{split['simulate_setup']:.2f}, metrics {split['metrics']:.2f}, campaign build and row "
+                 f"{overhead} of the loop time (ms per flight: loop {split['loop']:.2f}, the flight's set-up and "
+                 f"metrics {split['simulate_setup']:.2f}, the campaign's field, validation, batch and row "
                  f"{split['campaign']:.2f}).")
     return [*lines, ""]
 

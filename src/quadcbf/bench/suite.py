@@ -72,16 +72,19 @@ class Plan:
     batch_flights: int
     batch_flight_s: float
     batch_processes: bool
+    batch_rounds: int
 
 
 FULL = Plan(flight_s=10.0, closed_loop_repeats=11, rotorpy_flight_s=10.0, rotorpy_repeats=3,
             compiled_calls=20000, python_calls=2000, cvxpy_calls=40, filter_repeats=7,
             minsnap_number=20, minsnap_repeats=7, rotorpy_minsnap_number=3, rotorpy_minsnap_repeats=5,
-            campaign_flights=200, breakdown_calls=20000, batch_flights=40, batch_flight_s=10.0, batch_processes=True)
+            campaign_flights=200, breakdown_calls=20000, batch_flights=40, batch_flight_s=10.0, batch_processes=True,
+            batch_rounds=3)
 QUICK = Plan(flight_s=2.0, closed_loop_repeats=3, rotorpy_flight_s=0.5, rotorpy_repeats=1,
              compiled_calls=2000, python_calls=200, cvxpy_calls=5, filter_repeats=3,
              minsnap_number=3, minsnap_repeats=3, rotorpy_minsnap_number=1, rotorpy_minsnap_repeats=1,
-             campaign_flights=8, breakdown_calls=2000, batch_flights=4, batch_flight_s=1.0, batch_processes=False)
+             campaign_flights=8, breakdown_calls=2000, batch_flights=4, batch_flight_s=1.0, batch_processes=False,
+             batch_rounds=2)
 
 
 class _Run:
@@ -230,7 +233,8 @@ def run_benchmarks(quick: bool = False, paper_command: Callable[[], object] | No
     run.say("tick breakdown: each part of a control tick alone")
     results["tick_breakdown"] = tick_breakdown(plan.flight_s, plan.breakdown_calls, plan.filter_repeats)
     run.say(f"batch: {plan.batch_flights} C3BF flights through fly_many, 1 thread, all threads, processes")
-    results["batch"] = batch_benchmark(plan.batch_flights, plan.batch_flight_s, plan.batch_processes)
+    results["batch"] = batch_benchmark(plan.batch_flights, plan.batch_flight_s, plan.batch_processes,
+                                       plan.batch_rounds)
     results["crazyflow"], skipped = crazyflow_benchmark(quick, run.say)  # its own plan, quick or full
     run.skipped += skipped
     results["minsnap"] = _minsnap(run, plan)
