@@ -14,10 +14,12 @@ import pytest
 
 from quadcbf.campaigns.chunk import prepare as prepare_chunk
 from quadcbf.campaigns.library import load_spec
+from quadcbf.safety.config import SafetyConfig
 from quadcbf.safety.geometry import center_distance_m, surface_distance_m
 from quadcbf.safety.obstacles import box, cylinder, sphere
 from quadcbf.scenarios.library import shipped_scenarios
 from quadcbf.scenarios.loader import load_scenario
+from quadcbf.scenarios.model import Scenario
 from quadcbf.simulation import flight_stats as fs
 from quadcbf.simulation.clock import cycles_per_second
 from quadcbf.simulation.loop import fly
@@ -32,6 +34,8 @@ from quadcbf.simulation.stream_sums import (
     pairwise_start,
     pairwise_total,
 )
+from quadcbf.trajectories.minsnap import MinimumSnap
+from quadcbf.vehicle import iris
 
 TIMING = ("filter_time_us", "wall_time_s", "loop_time_s", "real_time_factor")
 FILTERS = ("none", "c3bf", "distance", "c3bf-rotor")
@@ -112,6 +116,19 @@ def test_shipped_scenarios_streamed_equal_logged(name):
         if rotor_filter_problem(scenario):  # c3bf-rotor refused (a delayed vehicle): nothing to compare
             continue
         assert_same(flight_metrics(simulate(scenario)), streamed(scenario))
+
+
+@pytest.mark.parametrize("start_z, goal_z", [(0.45, 0.45), (1.2, 0.42), (0.42, 1.5)])
+def test_rotor_ground_gap_streamed_equals_logged_when_it_is_the_minimum(start_z, goal_z):
+    """Low, descending and climbing flights past a far sphere: the rotor discs' ground gap is the flight's
+    minimum, which the in-loop metrics skip computing while the centre's height less the envelope clears it."""
+    trajectory = MinimumSnap([[0.0, 0.0, start_z], [2.0, 0.5, goal_z]], speed_m_s=1.0)
+    scenario = Scenario(name="low", duration_s=3.0, vehicle=iris(), vehicle_radius_m=0.2, trajectory=trajectory,
+                        initial_position_m=np.array([0.0, 0.0, start_z]), obstacles=(sphere([0.0, 4.0, 3.0], 0.3),),
+                        safety=SafetyConfig(filter="c3bf"))
+    logged = flight_metrics(simulate(scenario))
+    assert_same(logged, streamed(scenario))
+    assert 0.0 < logged["min_rotor_clearance_m"] < min(start_z, goal_z)  # the ground's: the sphere is 3 m off
 
 
 def campaign_scenarios(count: int = 12):

@@ -26,8 +26,10 @@ from quadcbf.safety.rows import barrier_row, offset_point_dynamics, own_kappa
 
 
 @njit(cache=True, inline="always")
-def barrier_values(x, t, obstacles, fp, veh, rotor_level, b_out, g_out):
-    """(b, |g|) of one state x at time t against every obstacle, into b_out and g_out (m,) (barrier_series)."""
+def barrier_values(x, t, obstacles, fp, veh, rotor_level, wanted, b_out, g_out):
+    """(b, |g|) of one state x at time t against every obstacle i with wanted[i] != 0, into b_out and g_out
+    (m,) (barrier_series); the others' entries are left as they were (the in-loop metrics need an obstacle's
+    values only on the ticks its row was active and the ticks after)."""
     use_cone = fp.kind != KIND_DISTANCE or rotor_level
     kappa = own_kappa(fp)
     if rotor_level:
@@ -36,6 +38,8 @@ def barrier_values(x, t, obstacles, fp, veh, rotor_level, b_out, g_out):
     else:
         q, q_dot, lift = x[0:3], x[3:6], 0.0
     for i in range(obstacles.shape[0]):
+        if wanted[i] == 0.0:
+            continue
         gP, _, hi, inside = barrier_row(q, q_dot, obstacles, i, t, fp, lift, use_cone, kappa, False)
         if not use_cone and not inside:
             speed = relative_speed(q_dot, obstacles[i, COL_VELOCITY:COL_VELOCITY + 3])
@@ -54,8 +58,9 @@ def barrier_series(states, times, obstacles, fp, veh, rotor_level):
     n, m = states.shape[0], obstacles.shape[0]
     b = np.zeros((n, m))
     grad = np.zeros((n, m))
+    every = np.ones(m)
     for k in range(n):
-        barrier_values(states[k], times[k], obstacles, fp, veh, rotor_level, b[k], grad[k])
+        barrier_values(states[k], times[k], obstacles, fp, veh, rotor_level, every, b[k], grad[k])
     return b, grad
 
 

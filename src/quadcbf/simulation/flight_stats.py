@@ -7,8 +7,9 @@ sums in numpy's pairwise order (stream_sums.py), extremes, counts, the clearance
 the previous tick's barriers for the barrier-violation metrics (safety/violation.py), the filter-time
 histogram, and the rotor-disc clearance's candidates.
 
-The rotor-disc clearance (safety/rotor_clearance.py) keeps every value the log version keeps: each tick's
-ground gaps, hub and sphere gaps, and, for cylinders and boxes, the (tick, rotor, obstacle) triples whose
+The rotor-disc clearance (safety/rotor_clearance.py) keeps every value the log version keeps that can still
+lower the minimum: each tick's ground gaps (skipped while the centre's height less the rotor envelope clears
+it), hub and sphere gaps, and, for cylinders and boxes, the (tick, rotor, obstacle) triples whose
 supporting-plane bound is below the running minimum, with the state they need, in a buffer of
 CANDIDATES rows; ``finish`` searches them best bound first, as ``min_rotor_gap`` does (a full buffer
 searches its better half at once). The running minimum here only ever stands above the log version's, so
@@ -46,13 +47,15 @@ N_ACC = 13
  C_BAD_CLEARANCE, C_TICK) = range(11)
 N_CNT = 11
 # Per-obstacle rows (FlightStats.per_obstacle).
-P_MIN_CLEAR, P_MIN_CENTER, P_PREV_B, P_PREV_G, P_PREV_ACTIVE, P_B, P_G = range(7)
-N_PER = 7
+P_MIN_CLEAR, P_MIN_CENTER, P_PREV_B, P_PREV_G, P_PREV_ACTIVE, P_B, P_G, P_WANTED = range(8)
+N_PER = 8
 # Pairwise sums (FlightStats.sums_*).
 S_ERR, S_EST = 0, 1
 N_SUMS = 2
 CANDIDATES = 512
 """Rotor-disc search candidates a flight keeps (16 floats each)."""
+GROUND_BOUND_MARGIN_M = 1e-6
+"""How far the ground bound of _rotor_discs must clear the running minimum to skip the rotors' ground gaps."""
 HIST_BINS = 64 * 64
 """Filter-time histogram: 64 sub-bins per power of two of the cycle count (1.6 % wide)."""
 
@@ -177,7 +180,10 @@ def _violations(st, k, x_hat, t, active):
     """The flown h' + kappa h on the ticks whose row was active (safety/violation.py, one tick behind)."""
     per = st.per_obstacle
     m = st.believed.shape[0]
-    barrier_values(x_hat, t, st.believed, st.violation_fp, st.violation_vehicle, st.rotor_level, per[P_B], per[P_G])
+    for i in range(m):  # a row's values matter on its active ticks and the tick after each (the difference)
+        per[P_WANTED, i] = 1.0 if active[i] or per[P_PREV_ACTIVE, i] != 0.0 else 0.0
+    barrier_values(x_hat, t, st.believed, st.violation_fp, st.violation_vehicle, st.rotor_level, per[P_WANTED],
+                   per[P_B], per[P_G])
     if k > 0:
         dt = t - (k - 1) / st.control_hz
         kappa = own_kappa(st.violation_fp)
@@ -252,11 +258,13 @@ def _keep_candidate(st, bound, k, i, j, state, row):
 def _rotor_discs(st, k, state, row, t):
     """One tick of rotor_clearance.min_rotor_gap, streamed (module docstring)."""
     rotors, radius = st.rotor_positions.shape[0], st.rotor_radius_m
-    if st.has_ground:
+    x = state[row]
+    # No disc point is lower than the centre less the envelope: while that bound clears the running minimum
+    # (by more than any rounding), no rotor's ground gap can lower it, and the four are not computed.
+    if st.has_ground and (x[2] - st.ground_z_m) - st.envelope_m < st.acc[A_ROTOR] + GROUND_BOUND_MARGIN_M:
         for i in range(rotors):
             q, a, b = _rotor_frame(state, row, st.rotor_positions, i)
             st.acc[A_ROTOR] = min(st.acc[A_ROTOR], disc_ground_gap(q[2], a[2], b[2], radius, st.ground_z_m))
-    x = state[row]
     for j in range(st.packed.shape[0]):
         ob = st.packed[j]
         if surface_distance(x[0], x[1], x[2], ob, t) - st.envelope_m >= st.acc[A_ROTOR]:
