@@ -12,6 +12,7 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 
+from quadcbf.errors import InputError
 from quadcbf.safety.config import SafetyConfig
 from quadcbf.safety.obstacles import sphere
 from quadcbf.scenarios.library import shipped_scenarios
@@ -20,6 +21,7 @@ from quadcbf.scenarios.model import Scenario
 from quadcbf.scenarios.parameters import jsonable, scenario_parameters
 from quadcbf.simulation import inputs
 from quadcbf.simulation.runner import mission_goal, simulate, with_filter
+from quadcbf.trajectories.base import Pieces
 from quadcbf.trajectories.hover import Hover
 from quadcbf.trajectories.minsnap import MinimumSnap
 from quadcbf.trajectories.waypoints import WaypointMission
@@ -138,3 +140,16 @@ def test_every_loop_writes_every_row_of_the_unset_buffers(monkeypatch, how, miss
     assert log.meta["loop"] == ("compiled" if how in ("compiled", "no filter") else "python")
     for name in UNSET:
         assert np.all(np.isfinite(getattr(log, name))), name
+
+
+def test_a_non_finite_piece_is_refused_with_its_segment_start(monkeypatch):
+    """A trajectory the loop samples from its pieces: a NaN coefficient is refused before the flight, naming
+    the start of its segment (the table's check names the tick; tests/test_metrics.py)."""
+    trajectory = MinimumSnap([[0.0, 0.0, 1.0], [1.5, 0.0, 1.0], [3.0, 0.5, 1.2]], speed_m_s=1.5)
+    good = trajectory.pieces()
+    coeffs = good.coeffs.copy()
+    coeffs[1, 4, 2] = np.inf
+    monkeypatch.setattr(trajectory, "pieces", lambda: Pieces(good.breaks, coeffs))
+    with pytest.raises(InputError, match=rf"setup: the trajectory gives a non-finite reference at t = "
+                                         rf"{good.breaks[1]:.3f} s"):
+        simulate(_scenario(trajectory))

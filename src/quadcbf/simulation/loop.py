@@ -123,8 +123,9 @@ def fly_batch(inputs, works, buffers, stats, diverged, loop_cycles, x_end):
     """``loop.fly`` of every flight of the typed lists, in parallel over the flights; its three results into
     diverged (n,), loop_cycles (n,) and x_end (n, 22)."""
     for i in prange(len(inputs)):
-        d, c, x = fly(inputs[i], works[i], buffers[i], stats[i])
-        diverged[i] = d
-        loop_cycles[i] = c
+        k = np.int64(i)  # prange's index is unsigned; the typed lists take a signed one (no implicit cast)
+        d, c, x = fly(inputs[k], works[k], buffers[k], stats[k])
+        diverged[k] = d
+        loop_cycles[k] = c
         for a in range(x.shape[0]):
-            x_end[i, a] = x[a]
+            x_end[k, a] = x[a]
