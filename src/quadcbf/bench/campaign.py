@@ -50,7 +50,8 @@ def baseline(spec) -> dict[str, Any]:
                  if isinstance(sc, Scenario)]
     steps = sum(int(round(sc.duration_s * sc.physics_hz)) for sc in scenarios)
     start = time.perf_counter()
-    loop_s = sum(simulate(sc).meta["loop_time_s"] for sc in scenarios)
+    for sc in scenarios:
+        simulate(sc)
     alone = time.perf_counter() - start
     start = time.perf_counter()
     for sc in scenarios:
@@ -59,7 +60,7 @@ def baseline(spec) -> dict[str, Any]:
     start = time.perf_counter()
     streamed_loop_s = sum(simulate_metrics(sc)["loop_time_s"] for sc in scenarios)
     metrics_only = time.perf_counter() - start
-    return {"flights": len(scenarios), "steps": steps, "loop_s": loop_s, "streamed_loop_s": streamed_loop_s,
+    return {"flights": len(scenarios), "steps": steps, "streamed_loop_s": streamed_loop_s,
             "simulate": _rates(len(scenarios), steps, alone),
             "simulate_and_metrics": _rates(len(scenarios), steps, with_metrics),
             "simulate_metrics": _rates(len(scenarios), steps, metrics_only)}
