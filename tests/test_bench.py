@@ -62,6 +62,12 @@ def assert_our_numbers(r: dict) -> None:
         assert m[key]
     for lib in ("numpy", "numba"):
         assert m["versions"][lib]
+    cold = r["cold_start"]
+    if cold["measured"]:  # the package ships prebuilt kernels for this machine: a fresh copy loads them
+        assert cold["wall_s"] > cold["import_s"] + cold["first_flight_s"] and cold["first_flight_s"] > 0
+        assert cold["fly_loaded_from_cache"] and not cold["fly_compiled"]
+    else:
+        assert "prebuilt kernels" in cold["reason"]
     cl = r["closed_loop"]
     assert cl["first_call"]["first_call_s"] > 0 and cl["rate_hz"] == 500.0 and cl["vehicle"] == "iris"
     for name in ("none", "c3bf"):

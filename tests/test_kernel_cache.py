@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+import ast
 import json
 from pathlib import Path
 
-from quadcbf.kernel_cache import STAMP_NAME, invalidate_stale_cache, module_digests, sources_digest
+from quadcbf.kernel_cache import (
+    PACKAGE_DIR,
+    STAMP_NAME,
+    _imports,
+    invalidate_stale_cache,
+    module_digests,
+    package_modules,
+    sources_digest,
+)
 
 
 def kernel_source(root: Path, value: int, extra_import: str = "") -> str:
@@ -78,3 +87,42 @@ def test_an_edit_drops_only_the_kernels_that_import_it(tmp_path):
     (tmp_path / "sub" / "kernel.py").write_text(kernel_source(tmp_path, 5, "other"))
     (tmp_path / "other.py").write_text(kernel_source(tmp_path, 6))  # now it does: both recompile
     assert invalidate_stale_cache(tmp_path) == 2 and not index.exists() and not other.exists()
+
+
+def imports_by_ast(source: bytes, package: str) -> set[str]:
+    """The reference reading of a source's imports (what the regular expression must agree with)."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return package_modules(names, package)
+
+
+def test_the_import_scan_finds_every_import_pythons_parser_finds_in_the_package():
+    """It may find more (an import statement inside a string: bench/cold_start.py's child), never fewer."""
+    for path in PACKAGE_DIR.rglob("*.py"):
+        source = path.read_bytes()
+        assert _imports(source, "quadcbf") >= imports_by_ast(source, "quadcbf"), path
+
+
+def test_the_import_scan_reads_every_form_of_import_statement():
+    source = b"""'''A docstring.'''
+import os, quadcbf.alpha as a  # a comment (with a parenthesis
+from quadcbf.beta import (  # noqa: F401 (re-exported)
+    one,
+    two as second,  # two's alias
+)
+from quadcbf.gamma import three, \\
+    four
+def f():
+    from quadcbf import delta
+    import quadcbf.epsilon.zeta
+from . import relative
+from numpy import quadcbf
+"""
+    assert _imports(source, "quadcbf") == imports_by_ast(source, "quadcbf") == {
+        "alpha", "beta", "beta.one", "beta.two", "gamma", "gamma.three", "gamma.four", "delta", "epsilon",
+        "epsilon.zeta"}

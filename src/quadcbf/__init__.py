@@ -5,8 +5,17 @@ trajectories and Collision-Cone Control Barrier Function (C3BF) safety filters.
 Conventions: SI units, world frame ENU (z up), body frame FLU.
 """
 
-from quadcbf.kernel_cache import invalidate_stale_cache
+import os
+
+from quadcbf import kernel_bundle
+from quadcbf.kernel_cache import invalidate_stale_cache, module_digests
 
 __version__ = "0.1.0"
 
-invalidate_stale_cache()  # before any compiled kernel is loaded from numba's cache
+# Before any compiled kernel is loaded from numba's cache: drop the kernels of edited sources, then unpack
+# the shipped prebuilt kernels this machine can use (QUADCBF_PREBUILT_KERNELS=0: compile them instead).
+_digests = module_digests()
+invalidate_stale_cache(digests=_digests)
+if os.environ.get("QUADCBF_PREBUILT_KERNELS", "1") != "0":
+    kernel_bundle.install(digests=_digests)
+del _digests

@@ -416,11 +416,13 @@ def list_scenarios(path_of: str | None) -> None:
 
 
 from quadcbf.cli_campaign import campaign, campaign_report_command  # noqa: E402  (needs the helpers above)
+from quadcbf.cli_kernels import kernels  # noqa: E402  (the command group above must exist first)
 from quadcbf.cli_replay import plot_command  # noqa: E402  (the command group above must exist first)
 
 main.add_command(plot_command)
 main.add_command(campaign)
 main.add_command(campaign_report_command)
+main.add_command(kernels)
 
 if __name__ == "__main__":
     main()

@@ -16,7 +16,6 @@ cache, and an edit of one kernel module recompiles it and its importers only, no
 
 from __future__ import annotations
 
-import ast
 import hashlib
 import json
 import os
@@ -35,19 +34,34 @@ def _module_name(package_dir: Path, path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
+IMPORT_STATEMENT = re.compile(
+    rb"^[ \t]*(?:from[ \t]+([\w.]+)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)|import[ \t]+([^\n]*))", re.M)
+"""An import statement at the start of a line (at any indentation): ``from module import names`` (names on one
+line or in parentheses) or ``import modules``. A regular expression, not ``ast``: parsing the package's sources
+took 0.6 s of every ``import quadcbf``. A match inside a string only adds a dependency, never loses one."""
+
+
+def _names(text: bytes) -> list[str]:
+    """The imported names of a statement's tail: parentheses and ``as`` aliases removed."""
+    text = text.strip(b"() \t\n")
+    return [part.split()[0].decode() for part in text.split(b",") if part.split()]
+
+
 def _imports(source: bytes, package: str) -> set[str]:
     """The package's modules a source imports (absolute imports of ``package.*``), each with its parents."""
-    try:
-        tree = ast.parse(source)
-    except SyntaxError:
-        return set()
+    code = re.sub(rb"#[^\n]*", b"", source).replace(b"\\\n", b" ")  # comments out, continued lines joined
     names: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module)
-            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    for module, imported, plain in IMPORT_STATEMENT.findall(code):
+        if module:
+            names.add(module.decode())
+            names.update(f"{module.decode()}.{name}" for name in _names(imported))
+        else:
+            names.update(_names(plain))
+    return package_modules(names, package)
+
+
+def package_modules(names: set[str], package: str) -> set[str]:
+    """The package's modules among imported dotted names (``package.a.b`` -> ``a`` and ``a.b``)."""
     out: set[str] = set()
     for name in names:
         parts = name.split(".")
@@ -61,11 +75,16 @@ def _package(package_dir: Path) -> tuple[dict[str, Path], dict[str, bytes]]:
     return modules, {name: path.read_bytes() for name, path in modules.items()}
 
 
-def _closure(roots: list[str], modules: dict[str, Path], sources: dict[str, bytes], package: str) -> set[str]:
+def _import_graph(modules: dict[str, Path], sources: dict[str, bytes], package: str) -> dict[str, set[str]]:
+    """Each module's imports of the package's modules (each source parsed once: parsing is most of the cost)."""
+    return {name: {dep for dep in _imports(source, package) if dep in modules} for name, source in sources.items()}
+
+
+def _closure(roots: list[str], graph: dict[str, set[str]]) -> set[str]:
     todo, seen = list(roots), set(roots)
     while todo:
-        for name in _imports(sources[todo.pop()], package):
-            if name in modules and name not in seen:
+        for name in graph[todo.pop()]:
+            if name not in seen:
                 seen.add(name)
                 todo.append(name)
     return seen
@@ -75,19 +94,20 @@ def kernel_inputs(package_dir: Path = PACKAGE_DIR) -> list[Path]:
     """The modules a compiled kernel could depend on: those defining one, and what they import, transitively."""
     modules, sources = _package(package_dir)
     roots = [name for name, source in sources.items() if KERNEL_DECORATOR.search(source)]
-    return sorted(modules[name] for name in _closure(roots, modules, sources, package_dir.name))
+    return sorted(modules[name] for name in _closure(roots, _import_graph(modules, sources, package_dir.name)))
 
 
 def module_digests(package_dir: Path = PACKAGE_DIR) -> dict[str, str]:
     """Per module defining a kernel: SHA-256 over the relative path and bytes of it and of everything it imports,
     transitively (what its cached kernels were compiled from)."""
     modules, sources = _package(package_dir)
+    graph = _import_graph(modules, sources, package_dir.name)
     out = {}
     for name, source in sources.items():
         if not KERNEL_DECORATOR.search(source):
             continue
         digest = hashlib.sha256()
-        for dep in sorted(_closure([name], modules, sources, package_dir.name)):
+        for dep in sorted(_closure([name], graph)):
             digest.update(modules[dep].relative_to(package_dir).as_posix().encode())
             digest.update(sources[dep])
         out[name] = digest.hexdigest()
@@ -111,16 +131,17 @@ def _recorded(stamp: Path) -> dict[str, str]:
     return data if isinstance(data, dict) else {}
 
 
-def invalidate_stale_cache(package_dir: Path = PACKAGE_DIR) -> int:
+def invalidate_stale_cache(package_dir: Path = PACKAGE_DIR, digests: dict[str, str] | None = None) -> int:
     """Delete the cached kernels of every module whose sources (its own or an import's) changed since they were
-    cached; returns how many files were removed. Other modules' kernels stay cached.
+    cached; returns how many files were removed. Other modules' kernels stay cached. ``digests``: the
+    package's ``module_digests`` when the caller has them already.
 
     Best effort: a read-only install (numba then caches elsewhere) or a race with another process
     only means the check is skipped, never that the import fails.
     """
     stamp = package_dir / "__pycache__" / STAMP_NAME
     try:
-        current = module_digests(package_dir)
+        current = module_digests(package_dir) if digests is None else digests
         recorded = _recorded(stamp)
         stale = [name for name, digest in current.items() if recorded.get(name) != digest]
         if not stale:

@@ -82,6 +82,15 @@ def _closed_loop(results: dict) -> list[str]:
     lines.append(f"First simulate() in the process: {first['first_call_s']:.2f} s for a {first['flight_s']:g} s C3BF "
                  f"flight, about {overhead:.2f} s more than a later one ({first['numba']['note']}); kept out of "
                  "the medians.")
+    cold = results.get("cold_start") or {}
+    if cold.get("measured"):
+        how = "compiled" if cold["fly_compiled"] else "loaded from the prebuilt kernels"
+        lines.append(f"A fresh install's first flight (a copy of the sources without numba's cache, a new process): "
+                     f"{cold['wall_s']:.2f} s wall, of which import {cold['import_s']:.2f} s (unpacking the prebuilt "
+                     f"kernels) and the first {cold['flight_s']:g} s C3BF flight {cold['first_flight_s']:.2f} s "
+                     f"(the flight loop {how}).")
+    elif cold:
+        lines.append(f"A fresh install's first flight: not measured ({cold['reason']}).")
     if "in_loop_filter_us" in e:
         fl = e["flight"]
         lines.append(f"C3BF flight: collision {fl['collision']}, min clearance {fl['min_clearance_m']:.3f} m, "

@@ -4,7 +4,8 @@
     print(format_table(results))
 
 Sections: ``closed_loop`` (real-time factor of a 10 s Iris mission at 500 Hz, no filter and C3BF with
-three obstacles; RotorPy on the same waypoints), ``filter`` (one filter call, rows built and solved,
+three obstacles; RotorPy on the same waypoints), ``cold_start`` (a fresh copy of the sources' first flight
+in a new process: bench/cold_start.py), ``filter`` (one filter call, rows built and solved,
 for 1, 3 and 8 obstacles: compiled, Python objects with active-set and OSQP, and cvxpy / daqp /
 quadprog on the same rows), ``minsnap`` (trajectory generation, ours and RotorPy's), ``paper`` (the
 ``quadcbf paper`` command, when a callable that runs it is given), ``tick_breakdown`` (each part of a
@@ -37,6 +38,7 @@ from quadcbf.bench.cases import (
     filter_case,
     minsnap_waypoints,
 )
+from quadcbf.bench.cold_start import fresh_install_first_flight
 from quadcbf.bench.crazyflow_peer import crazyflow_benchmark
 from quadcbf.bench.ecosystem import ecosystem_benchmark
 from quadcbf.bench.imperfect import imperfect_benchmark
@@ -229,6 +231,10 @@ def run_benchmarks(quick: bool = False, paper_command: Callable[[], object] | No
     start = time.perf_counter()
     results: dict = {"schema": SCHEMA, "quick": bool(quick), "machine": machine_info(), "plan": asdict(plan)}
     results["closed_loop"] = _closed_loop(run, plan)
+    run.say("cold start: a fresh copy of the sources, a new process, its first C3BF flight")
+    results["cold_start"] = fresh_install_first_flight(plan.flight_s)
+    if not results["cold_start"]["measured"]:
+        run.skip("cold_start", None, results["cold_start"]["reason"])
     results["filter"] = _filter(run, plan)
     run.say("tick breakdown: each part of a control tick alone")
     results["tick_breakdown"] = tick_breakdown(plan.flight_s, plan.breakdown_calls, plan.filter_repeats)

@@ -111,8 +111,7 @@ def _speed_targets(results: dict) -> list[dict]:
     cl, ratios = results["closed_loop"], results["ratios"]
     cases = results["filter"]["cases"]
     batch = results.get("batch") or {}
-    first = cl["first_call"]
-    cold = first["first_call_s"] if not first.get("already_loaded") else None
+    cold = results.get("cold_start") or {}
     two_cores = (batch.get("cores") or 0) >= 2
     quick = bool(results.get("quick"))
     few = "quick mode: too few flights for a rate"
@@ -134,6 +133,6 @@ def _speed_targets(results: dict) -> list[dict]:
         _target("batch_scaling", "batch, all cores vs 1 thread",
                 batch.get("threads_speedup") if two_cores and not quick else None, ">=", 1.8, "x",
                 few if quick else "one core: no scaling to measure"),
-        _target("first_flight_s", "first simulate() of a process, kernels from the cache (a fresh install's "
-                "compile: docs/benchmarks.md)", cold, "<=", 10.0, "s", "kernels already loaded in this process"),
+        _target("first_flight_s", "first flight after a fresh install (a copy of the sources, a new process, "
+                "wall)", cold.get("wall_s"), "<=", 10.0, "s", cold.get("reason") or "not measured"),
     ]

@@ -1,0 +1,163 @@
+"""Prebuilt kernels: a bundle of numba's cache, built in one checkout, loads without compiling in another."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tarfile
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from quadcbf import kernel_bundle
+from quadcbf.cli import main
+from quadcbf.kernel_bundle import BUNDLE_DIR, build, bundle_stem, install, machine
+from quadcbf.kernel_cache import PACKAGE_DIR, invalidate_stale_cache, module_digests
+
+KERNEL = "from numba import njit\n\n\n@njit(cache=True)\ndef f(x):\n    return x + {value}\n"
+
+
+def toy_package(root: Path, value: int = 1) -> Path:
+    """A package ``toykernels`` with one kernel module, not compiled yet."""
+    package = root / "toykernels"
+    (package / "sub").mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "sub" / "__init__.py").write_text("")
+    (package / "sub" / "kernel.py").write_text(KERNEL.format(value=value))
+    return package
+
+
+def call_kernel(package: Path) -> dict:
+    """In a new process: the cache guard's check on ``package`` (as ``import quadcbf`` runs it), then one call
+    of its kernel; the result and numba's cache hits and misses."""
+    code = (
+        "import json, sys; from pathlib import Path\n"
+        "from quadcbf.kernel_cache import invalidate_stale_cache\n"
+        "invalidate_stale_cache(Path(sys.argv[1]))\n"
+        "from toykernels.sub.kernel import f\n"
+        "print(json.dumps({'value': f(1.0), 'hits': sum(f.stats.cache_hits.values()),"
+        " 'misses': sum(f.stats.cache_misses.values())}))\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(package.parent), *sys.path])}
+    done = subprocess.run([sys.executable, "-c", code, str(package)], env=env, capture_output=True, text=True,
+                          check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def toy_bundle(tmp_path_factory):
+    """A toy package compiled once and its bundle: (package, bundle folder)."""
+    root = tmp_path_factory.mktemp("built")
+    package = toy_package(root)
+    assert call_kernel(package) == {"value": 2.0, "hits": 0, "misses": 1}  # compiled and cached
+    bundle = build(root / "bundle", package_dir=package)
+    assert bundle.name == f"{bundle_stem(machine())}.tar.xz"
+    return package, bundle.parent
+
+
+def fresh_copy(package: Path, root: Path) -> Path:
+    """The package's sources alone (no cache) in another folder, as a new clone would have them."""
+    copy = root / "clone" / package.name
+    shutil.copytree(package, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    invalidate_stale_cache(copy)  # what import runs first in a new checkout: records the sources' digests
+    return copy
+
+
+def cache_files(package: Path) -> list[str]:
+    return sorted(p.name for p in package.rglob("*.nb[ic]"))
+
+
+def test_a_bundle_loads_in_a_fresh_checkout_without_compiling(toy_bundle, tmp_path):
+    package, bundle_dir = toy_bundle
+    manifest = json.loads(next(bundle_dir.glob("*.json")).read_text())
+    assert manifest["machine"] == machine()
+    assert manifest["modules"]["sub.kernel"]["digest"] == module_digests(package)["sub.kernel"]
+    copy = fresh_copy(package, tmp_path)
+    assert install(bundle_dir, copy) == 2  # the function's index and its one data file
+    assert cache_files(copy) == cache_files(package)
+    assert call_kernel(copy) == {"value": 2.0, "hits": 1, "misses": 0}  # loaded, not compiled
+    assert install(bundle_dir, copy) == 0  # already there: nothing to do
+
+
+def test_a_bundle_is_not_unpacked_for_edited_sources_or_another_machine(toy_bundle, tmp_path):
+    package, bundle_dir = toy_bundle
+    edited = fresh_copy(package, tmp_path / "edited")
+    (edited / "sub" / "kernel.py").write_text(KERNEL.format(value=5))
+    assert install(bundle_dir, edited) == 0 and cache_files(edited) == []
+    assert call_kernel(edited) == {"value": 6.0, "hits": 0, "misses": 1}  # compiled from the edited source
+
+    elsewhere = tmp_path / "elsewhere"
+    shutil.copytree(bundle_dir, elsewhere)
+    manifest_path = next(elsewhere.glob("*.json"))
+    manifest = json.loads(manifest_path.read_text())
+    manifest["machine"]["cpu"] = "another-cpu"
+    manifest_path.write_text(json.dumps(manifest))
+    copy = fresh_copy(package, tmp_path / "other")
+    assert install(elsewhere, copy) == 0 and cache_files(copy) == []
+
+
+def test_a_users_own_cache_is_kept(toy_bundle, tmp_path):
+    package, bundle_dir = toy_bundle
+    copy = fresh_copy(package, tmp_path)
+    (copy / "sub" / "__pycache__").mkdir()
+    own = copy / "sub" / "__pycache__" / next(p.name for p in package.rglob("*.nbi"))
+    own.write_bytes(b"the user's own index")
+    assert install(bundle_dir, copy) == 0 and own.read_bytes() == b"the user's own index"
+
+
+def test_a_member_outside_the_package_is_refused(toy_bundle, tmp_path):
+    package, _ = toy_bundle
+    copy = fresh_copy(package, tmp_path)
+    target = machine()
+    stem = bundle_stem(target)
+    evil = tmp_path / "evil"
+    evil.mkdir()
+    with tarfile.open(evil / f"{stem}.tar.xz", "w:xz") as tar:
+        info = tarfile.TarInfo("../escaped.nbi")
+        info.size = 4
+        tar.addfile(info, io.BytesIO(b"evil"))
+    manifest = {"format": kernel_bundle.FORMAT, "machine": target, "modules": {
+        "sub.kernel": {"digest": module_digests(copy)["sub.kernel"], "files": {"../escaped.nbi": []}}}}
+    (evil / f"{stem}.json").write_text(json.dumps(manifest))
+    assert install(evil, copy) == 0
+    assert not (copy.parent / "escaped.nbi").exists()
+
+
+def test_nothing_cached_is_a_clear_error(tmp_path):
+    package = toy_package(tmp_path)
+    with pytest.raises(ValueError, match="no current compiled kernels"):
+        build(tmp_path / "bundle", package_dir=package)
+
+
+def test_the_shipped_bundle_is_built_from_these_sources():
+    """A kernel edited without `quadcbf kernels build` afterwards would leave a fresh install compiling."""
+    manifests = sorted(BUNDLE_DIR.glob("kernels-*.json"))
+    assert manifests, f"no prebuilt kernels in {BUNDLE_DIR}: run `quadcbf kernels build`"
+    digests = module_digests(PACKAGE_DIR)
+    for path in manifests:
+        manifest = json.loads(path.read_text())
+        stale = sorted(name for name, module in manifest["modules"].items()
+                       if digests.get(name) != module["digest"])
+        assert not stale, f"{path.name}: built from other sources of {stale}: run `quadcbf kernels build`"
+        assert any(".fly-" in index for index in manifest["modules"]["simulation.loop"]["files"])
+        assert kernel_bundle.bundle_of(path).is_file()
+
+
+def test_kernels_status_and_build_from_the_command_line(tmp_path):
+    status = CliRunner().invoke(main, ["kernels", "status"])
+    assert status.exit_code == 0, status.output
+    assert f"bundle for this machine: {bundle_stem(machine())}.tar.xz" in status.output
+    assert "modules current" in status.output
+    built = CliRunner().invoke(main, ["kernels", "build", "--out", str(tmp_path)])
+    assert built.exit_code == 0, built.output
+    manifest = json.loads((tmp_path / f"{bundle_stem(machine())}.json").read_text())
+    assert "simulation.loop" in manifest["modules"]  # this process's flights loaded or compiled it
+    with tarfile.open(tmp_path / f"{bundle_stem(machine())}.tar.xz") as tar:
+        names = set(tar.getnames())
+    listed = {f for module in manifest["modules"].values() for index, data in module["files"].items()
+              for f in (index, *data)}
+    assert names == listed
