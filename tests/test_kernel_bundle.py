@@ -161,3 +161,19 @@ def test_kernels_status_and_build_from_the_command_line(tmp_path):
     listed = {f for module in manifest["modules"].values() for index, data in module["files"].items()
               for f in (index, *data)}
     assert names == listed
+
+
+def test_import_unpacks_the_shipped_kernels_into_a_fresh_copy_unless_told_not_to(tmp_path):
+    fits = any(manifest["machine"] == machine() for _, manifest in kernel_bundle.shipped_manifests(BUNDLE_DIR))
+    for switch in ("0", "1"):
+        copy = tmp_path / switch / PACKAGE_DIR.name
+        shutil.copytree(PACKAGE_DIR, copy, ignore=shutil.ignore_patterns("__pycache__"))
+        env = {**os.environ, "PYTHONPATH": str(copy.parent), "QUADCBF_PREBUILT_KERNELS": switch}
+        done = subprocess.run([sys.executable, "-c", "import quadcbf; print(quadcbf.__file__)"], env=env,
+                              capture_output=True, text=True, check=True)
+        assert done.stdout.strip() == str(copy / "__init__.py")
+        unpacked = cache_files(copy)
+        if switch == "0" or not fits:
+            assert unpacked == []
+        else:
+            assert any(name.startswith("loop.fly-") for name in unpacked) and len(unpacked) > 100

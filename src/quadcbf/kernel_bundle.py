@@ -206,8 +206,8 @@ def _unpack(bundle: Path, members: list[str], package_dir: Path) -> int:
 
 
 def status(bundle_dir: Path = BUNDLE_DIR, package_dir: Path = PACKAGE_DIR) -> list[str]:
-    """Lines for ``quadcbf kernels status``: this machine, each shipped bundle, whether it matches, and how
-    many of its modules are current."""
+    """Lines for ``quadcbf kernels status``: this machine, each shipped bundle, whether it matches it, and how
+    many of its modules were built from these sources."""
     target = machine()
     digests = module_digests(package_dir)
     lines = [f"this machine: numba {target['numba']}, {target['python']}, {target['triple']}, CPU {target['cpu']}",
@@ -221,7 +221,6 @@ def status(bundle_dir: Path = BUNDLE_DIR, package_dir: Path = PACKAGE_DIR) -> li
         there = manifest.get("machine", {})
         fits = "matches this machine" if there == target else (
             f"for another machine (numba {there.get('numba')}, {there.get('python')}, CPU {there.get('cpu')})")
-        lines.append(f"{bundle_of(path).name}: built {manifest.get('built')}, {fits}; "
-                     f"{current} of {len(modules)} modules current, {len(digests) - current} of this package's "
-                     f"{len(digests)} kernel modules would compile")
+        lines.append(f"{bundle_of(path).name}: built {manifest.get('built')}, {fits}; {current} of its "
+                     f"{len(modules)} modules current (built from these sources)")
     return lines
