@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -19,7 +20,8 @@ from quadcbf.cli import main
 from quadcbf.kernel_bundle import BUNDLE_DIR, build, bundle_stem, install, machine
 from quadcbf.kernel_cache import PACKAGE_DIR, invalidate_stale_cache, module_digests
 
-KERNEL = "from numba import njit\n\n\n@njit(cache=True)\ndef f(x):\n    return x + {value}\n"
+KERNEL = ("from numba import njit\n\n\n@njit(cache=True)\ndef f(x):\n    return x + {value}\n\n\n"
+          "@njit(cache=True)\ndef g(x):\n    return 2 * x\n")
 
 
 def toy_package(root: Path, value: int = 1) -> Path:
@@ -39,9 +41,10 @@ def call_kernel(package: Path) -> dict:
         "import json, sys; from pathlib import Path\n"
         "from quadcbf.kernel_cache import invalidate_stale_cache\n"
         "invalidate_stale_cache(Path(sys.argv[1]))\n"
-        "from toykernels.sub.kernel import f\n"
-        "print(json.dumps({'value': f(1.0), 'hits': sum(f.stats.cache_hits.values()),"
-        " 'misses': sum(f.stats.cache_misses.values())}))\n")
+        "from toykernels.sub.kernel import f, g\n"
+        "print(json.dumps({'value': f(1.0) + g(1.0), 'hits': sum(f.stats.cache_hits.values())"
+        " + sum(g.stats.cache_hits.values()), 'misses': sum(f.stats.cache_misses.values())"
+        " + sum(g.stats.cache_misses.values())}))\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(package.parent), *sys.path])}
     done = subprocess.run([sys.executable, "-c", code, str(package)], env=env, capture_output=True, text=True,
                           check=True)
@@ -53,7 +56,7 @@ def toy_bundle(tmp_path_factory):
     """A toy package compiled once and its bundle: (package, bundle folder)."""
     root = tmp_path_factory.mktemp("built")
     package = toy_package(root)
-    assert call_kernel(package) == {"value": 2.0, "hits": 0, "misses": 1}  # compiled and cached
+    assert call_kernel(package) == {"value": 4.0, "hits": 0, "misses": 2}  # compiled and cached
     bundle = build(root / "bundle", package_dir=package)
     assert bundle.name == f"{bundle_stem(machine())}.tar.xz"
     return package, bundle.parent
@@ -77,9 +80,9 @@ def test_a_bundle_loads_in_a_fresh_checkout_without_compiling(toy_bundle, tmp_pa
     assert manifest["machine"] == machine()
     assert manifest["modules"]["sub.kernel"]["digest"] == module_digests(package)["sub.kernel"]
     copy = fresh_copy(package, tmp_path)
-    assert install(bundle_dir, copy) == 2  # the function's index and its one data file
+    assert install(bundle_dir, copy) == 4  # each function's index and its one data file
     assert cache_files(copy) == cache_files(package)
-    assert call_kernel(copy) == {"value": 2.0, "hits": 1, "misses": 0}  # loaded, not compiled
+    assert call_kernel(copy) == {"value": 4.0, "hits": 2, "misses": 0}  # loaded, not compiled
     assert install(bundle_dir, copy) == 0  # already there: nothing to do
 
 
@@ -88,28 +91,60 @@ def test_a_bundle_is_not_unpacked_for_edited_sources_or_another_machine(toy_bund
     edited = fresh_copy(package, tmp_path / "edited")
     (edited / "sub" / "kernel.py").write_text(KERNEL.format(value=5))
     assert install(bundle_dir, edited) == 0 and cache_files(edited) == []
-    assert call_kernel(edited) == {"value": 6.0, "hits": 0, "misses": 1}  # compiled from the edited source
+    assert call_kernel(edited) == {"value": 8.0, "hits": 0, "misses": 2}  # compiled from the edited source
 
-    elsewhere = tmp_path / "elsewhere"
-    shutil.copytree(bundle_dir, elsewhere)
-    manifest_path = next(elsewhere.glob("*.json"))
-    manifest = json.loads(manifest_path.read_text())
-    manifest["machine"]["cpu"] = "another-cpu"
-    manifest_path.write_text(json.dumps(manifest))
-    copy = fresh_copy(package, tmp_path / "other")
-    assert install(elsewhere, copy) == 0 and cache_files(copy) == []
+    for key, value in (("cpu", "another-cpu"), ("numpy", "1.0.0"), ("features", "+sse2")):
+        elsewhere = damaged_copy(bundle_dir, tmp_path / key, lambda manifest, _, k=key, v=value:
+                                 manifest["machine"].update({k: v}))
+        copy = fresh_copy(package, tmp_path / key)
+        assert install(elsewhere, copy) == 0 and cache_files(copy) == []
 
 
-def test_a_users_own_cache_is_kept(toy_bundle, tmp_path):
+def test_a_users_own_cache_is_kept_and_the_other_functions_unpacked(toy_bundle, tmp_path):
     package, bundle_dir = toy_bundle
     copy = fresh_copy(package, tmp_path)
     (copy / "sub" / "__pycache__").mkdir()
-    own = copy / "sub" / "__pycache__" / next(p.name for p in package.rglob("*.nbi"))
+    own = copy / "sub" / "__pycache__" / next(p.name for p in package.rglob("kernel.f-*.nbi"))
     own.write_bytes(b"the user's own index")
-    assert install(bundle_dir, copy) == 0 and own.read_bytes() == b"the user's own index"
+    assert install(bundle_dir, copy) == 2  # g's index and data; f's own index kept, its data not written
+    assert own.read_bytes() == b"the user's own index"
+    assert cache_files(copy) == sorted([own.name, *(p.name for p in package.rglob("kernel.g-*"))])
 
 
-def test_a_member_outside_the_package_is_refused(toy_bundle, tmp_path):
+def damaged_copy(bundle_dir: Path, root: Path, damage) -> Path:
+    """The bundle folder copied and ``damage(manifest dict, archive path)`` applied to the copy."""
+    copy = root / "damaged"
+    shutil.copytree(bundle_dir, copy)
+    manifest_path = next(copy.glob("*.json"))
+    manifest = json.loads(manifest_path.read_text())
+    damage(manifest, kernel_bundle.bundle_of(manifest_path))
+    manifest_path.write_text(json.dumps(manifest))
+    return copy
+
+
+def flip_bytes(archive: Path) -> None:
+    data = bytearray(archive.read_bytes())
+    data[len(data) // 2: len(data) // 2 + 500] = bytes(500)
+    archive.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("damage", [
+    lambda manifest, archive: flip_bytes(archive),
+    lambda manifest, archive: archive.write_bytes(archive.read_bytes()[: len(archive.read_bytes()) // 2]),
+    lambda manifest, archive: manifest["sha256"].update(dict.fromkeys(manifest["sha256"], "0" * 64)),
+    lambda manifest, archive: manifest.update(modules=[]),
+    lambda manifest, archive: manifest["modules"]["sub.kernel"].update(files=["x"]),
+    lambda manifest, archive: manifest.pop("sha256"),
+], ids=["zeroed bytes", "truncated", "other hashes", "modules a list", "files a list", "no hashes"])
+def test_a_damaged_bundle_writes_nothing_and_never_raises(toy_bundle, tmp_path, damage):
+    package, bundle_dir = toy_bundle
+    copy = fresh_copy(package, tmp_path)
+    assert install(damaged_copy(bundle_dir, tmp_path, damage), copy) == 0
+    assert cache_files(copy) == []
+    assert call_kernel(copy)["value"] == 4.0  # compiles as without a bundle
+
+
+def test_a_member_outside_the_package_or_not_a_file_is_refused(toy_bundle, tmp_path):
     package, _ = toy_bundle
     copy = fresh_copy(package, tmp_path)
     target = machine()
@@ -120,11 +155,16 @@ def test_a_member_outside_the_package_is_refused(toy_bundle, tmp_path):
         info = tarfile.TarInfo("../escaped.nbi")
         info.size = 4
         tar.addfile(info, io.BytesIO(b"evil"))
-    manifest = {"format": kernel_bundle.FORMAT, "machine": target, "modules": {
-        "sub.kernel": {"digest": module_digests(copy)["sub.kernel"], "files": {"../escaped.nbi": []}}}}
-    (evil / f"{stem}.json").write_text(json.dumps(manifest))
-    assert install(evil, copy) == 0
-    assert not (copy.parent / "escaped.nbi").exists()
+        link = tarfile.TarInfo("sub/__pycache__/kernel.f-4.py311.nbi")
+        link.type, link.linkname = tarfile.SYMTYPE, "/etc/passwd"
+        tar.addfile(link)
+    digest = module_digests(copy)["sub.kernel"]
+    for files in ({"../escaped.nbi": []}, {"sub/__pycache__/kernel.f-4.py311.nbi": []}):
+        manifest = {"format": kernel_bundle.FORMAT, "machine": target, "sha256": dict.fromkeys(files, "0" * 64),
+                    "modules": {"sub.kernel": {"digest": digest, "files": files}}}
+        (evil / f"{stem}.json").write_text(json.dumps(manifest))
+        assert install(evil, copy) == 0
+    assert not (copy.parent / "escaped.nbi").exists() and cache_files(copy) == []
 
 
 def test_nothing_cached_is_a_clear_error(tmp_path):
@@ -134,17 +174,22 @@ def test_nothing_cached_is_a_clear_error(tmp_path):
 
 
 def test_the_shipped_bundle_is_built_from_these_sources():
-    """A kernel edited without `quadcbf kernels build` afterwards would leave a fresh install compiling."""
-    manifests = sorted(BUNDLE_DIR.glob("kernels-*.json"))
-    assert manifests, f"no prebuilt kernels in {BUNDLE_DIR}: run `quadcbf kernels build`"
+    """A kernel edited without `quadcbf kernels build` afterwards would leave a fresh install compiling. Only a
+    bundle for this machine can be rebuilt here, so only such a bundle is held to it."""
+    manifests = kernel_bundle.shipped_manifests(BUNDLE_DIR)
+    assert manifests, f"no prebuilt kernels in {BUNDLE_DIR}"
     digests = module_digests(PACKAGE_DIR)
-    for path in manifests:
-        manifest = json.loads(path.read_text())
+    here = [(path, manifest) for path, manifest in manifests if manifest["machine"] == machine()]
+    if not here:
+        pytest.skip("no shipped bundle is for this machine")
+    for path, manifest in here:
         stale = sorted(name for name, module in manifest["modules"].items()
                        if digests.get(name) != module["digest"])
         assert not stale, f"{path.name}: built from other sources of {stale}: run `quadcbf kernels build`"
         assert any(".fly-" in index for index in manifest["modules"]["simulation.loop"]["files"])
-        assert kernel_bundle.bundle_of(path).is_file()
+        with tarfile.open(kernel_bundle.bundle_of(path)) as tar:
+            hashes = {info.name: hashlib.sha256(tar.extractfile(info).read()).hexdigest() for info in tar}
+        assert hashes == manifest["sha256"]  # the archive is the one its manifest describes
 
 
 def test_kernels_status_and_build_from_the_command_line(tmp_path):
@@ -160,7 +205,7 @@ def test_kernels_status_and_build_from_the_command_line(tmp_path):
         names = set(tar.getnames())
     listed = {f for module in manifest["modules"].values() for index, data in module["files"].items()
               for f in (index, *data)}
-    assert names == listed
+    assert names == listed == set(manifest["sha256"])
 
 
 def test_import_unpacks_the_shipped_kernels_into_a_fresh_copy_unless_told_not_to(tmp_path):
@@ -173,7 +218,9 @@ def test_import_unpacks_the_shipped_kernels_into_a_fresh_copy_unless_told_not_to
                               capture_output=True, text=True, check=True)
         assert done.stdout.strip() == str(copy / "__init__.py")
         unpacked = cache_files(copy)
-        if switch == "0" or not fits:
+        if switch == "0":
             assert unpacked == []
+        elif not fits:
+            pytest.skip("no shipped bundle is for this machine")
         else:
             assert any(name.startswith("loop.fly-") for name in unpacked) and len(unpacked) > 100

@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import ast
 import json
 from pathlib import Path
 
 from quadcbf.kernel_cache import (
-    PACKAGE_DIR,
+    IMPORTS_NAME,
     STAMP_NAME,
     _imports,
     invalidate_stale_cache,
     module_digests,
-    package_modules,
     sources_digest,
 )
 
@@ -89,27 +87,8 @@ def test_an_edit_drops_only_the_kernels_that_import_it(tmp_path):
     assert invalidate_stale_cache(tmp_path) == 2 and not index.exists() and not other.exists()
 
 
-def imports_by_ast(source: bytes, package: str) -> set[str]:
-    """The reference reading of a source's imports (what the regular expression must agree with)."""
-    names: set[str] = set()
-    for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module)
-            names.update(f"{node.module}.{alias.name}" for alias in node.names)
-    return package_modules(names, package)
-
-
-def test_the_import_scan_finds_every_import_pythons_parser_finds_in_the_package():
-    """It may find more (an import statement inside a string: bench/cold_start.py's child), never fewer."""
-    for path in PACKAGE_DIR.rglob("*.py"):
-        source = path.read_bytes()
-        assert _imports(source, "quadcbf") >= imports_by_ast(source, "quadcbf"), path
-
-
 def test_the_import_scan_reads_every_form_of_import_statement():
-    source = b"""'''A docstring.'''
+    source = b"""'''A docstring: from here import (the rest of a sentence'''
 import os, quadcbf.alpha as a  # a comment (with a parenthesis
 from quadcbf.beta import (  # noqa: F401 (re-exported)
     one,
@@ -117,12 +96,42 @@ from quadcbf.beta import (  # noqa: F401 (re-exported)
 )
 from quadcbf.gamma import three, \\
     four
+import numpy as np; from quadcbf.eta import theta
+if True: from quadcbf.iota import kappa
+try: import quadcbf.lam
+except ImportError: pass
 def f():
     from quadcbf import delta
     import quadcbf.epsilon.zeta
-from . import relative
+from . import sibling
+from ..mu import nu
 from numpy import quadcbf
 """
-    assert _imports(source, "quadcbf") == imports_by_ast(source, "quadcbf") == {
-        "alpha", "beta", "beta.one", "beta.two", "gamma", "gamma.three", "gamma.four", "delta", "epsilon",
-        "epsilon.zeta"}
+    assert _imports(source, "quadcbf", "sub.module", False) == {
+        "alpha", "beta", "beta.one", "beta.two", "gamma", "gamma.three", "gamma.four", "eta", "eta.theta", "iota",
+        "iota.kappa", "lam", "delta", "epsilon", "epsilon.zeta", "sub", "sub.sibling", "mu", "mu.nu"}
+    assert _imports(b"from . import sibling\nfrom .inner import x\n", "quadcbf", "sub", True) == {
+        "sub", "sub.sibling", "sub.inner", "sub.inner.x"}
+
+
+def test_imports_are_remembered_per_source_and_read_again_when_it_changes(tmp_path):
+    fake_package(tmp_path)
+    (tmp_path / "constants.py").write_text("GRAVITY = 9.81\n")
+    first = module_digests(tmp_path)
+    remembered = json.loads((tmp_path / "__pycache__" / IMPORTS_NAME).read_text())
+    assert remembered["sub.kernel"][1] == []
+    (tmp_path / "sub" / "kernel.py").write_text(kernel_source(tmp_path, 1, "constants"))
+    second = module_digests(tmp_path)
+    assert second["sub.kernel"] != first["sub.kernel"]
+    remembered = json.loads((tmp_path / "__pycache__" / IMPORTS_NAME).read_text())
+    assert remembered["sub.kernel"][1] == ["constants", "constants.GRAVITY"]
+    (tmp_path / "constants.py").write_text("GRAVITY = 9.80665\n")  # the remembered import still counts
+    assert module_digests(tmp_path)["sub.kernel"] != second["sub.kernel"]
+
+
+def test_an_unreadable_file_is_no_module(tmp_path):
+    fake_package(tmp_path)
+    before = module_digests(tmp_path)
+    (tmp_path / "sub" / ".#kernel.py").symlink_to(tmp_path / "nowhere")  # an editor's lock link
+    assert module_digests(tmp_path) == before
+    assert invalidate_stale_cache(tmp_path) >= 0

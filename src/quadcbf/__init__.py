@@ -12,10 +12,18 @@ from quadcbf.kernel_cache import invalidate_stale_cache, module_digests
 
 __version__ = "0.1.0"
 
-# Before any compiled kernel is loaded from numba's cache: drop the kernels of edited sources, then unpack
-# the shipped prebuilt kernels this machine can use (QUADCBF_PREBUILT_KERNELS=0: compile them instead).
-_digests = module_digests()
-invalidate_stale_cache(digests=_digests)
-if os.environ.get("QUADCBF_PREBUILT_KERNELS", "1") != "0":
-    kernel_bundle.install(digests=_digests)
-del _digests
+
+def _prepare_kernel_cache() -> None:
+    """Before any compiled kernel is loaded from numba's cache: drop the kernels of edited sources, then unpack
+    the shipped prebuilt kernels this machine can use (QUADCBF_PREBUILT_KERNELS=0: compile them instead).
+    Best effort: neither may keep the package from importing."""
+    try:
+        digests = module_digests()
+    except Exception:
+        return
+    invalidate_stale_cache(digests=digests)
+    if os.environ.get("QUADCBF_PREBUILT_KERNELS", "1") != "0":
+        kernel_bundle.install(digests=digests)
+
+
+_prepare_kernel_cache()

@@ -1,6 +1,6 @@
 """Keep numba's on-disk cache of the compiled kernels consistent with their sources.
 
-numba keys each cached function on its own file's timestamp and size only, so a kernel that calls
+numba keys each cached function on its own file's contents only, so a kernel that calls
 a function from another module (the flight loop calls the controller, the dynamics, the filter)
 keeps running the old callee after that module changes: after a ``git pull`` of an editable
 install, say; constants a kernel reads from another module are frozen into it, too. On import,
@@ -16,14 +16,16 @@ cache, and an edit of one kernel module recompiles it and its importers only, no
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import json
-import os
 import re
+import uuid
 from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 STAMP_NAME = "quadcbf-kernels.sha256"
+IMPORTS_NAME = "quadcbf-imports.json"
 CACHE_SUFFIXES = (".nbi", ".nbc")
 KERNEL_DECORATOR = re.compile(rb"^\s*@(numba\.)?(njit|jit|intrinsic|vectorize|guvectorize|overload)\b", re.M)
 """A line that makes the function below it a compiled kernel (or a numba extension)."""
@@ -34,29 +36,28 @@ def _module_name(package_dir: Path, path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-IMPORT_STATEMENT = re.compile(
-    rb"^[ \t]*(?:from[ \t]+([\w.]+)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)|import[ \t]+([^\n]*))", re.M)
-"""An import statement at the start of a line (at any indentation): ``from module import names`` (names on one
-line or in parentheses) or ``import modules``. A regular expression, not ``ast``: parsing the package's sources
-took 0.6 s of every ``import quadcbf``. A match inside a string only adds a dependency, never loses one."""
-
-
-def _names(text: bytes) -> list[str]:
-    """The imported names of a statement's tail: parentheses and ``as`` aliases removed."""
-    text = text.strip(b"() \t\n")
-    return [part.split()[0].decode() for part in text.split(b",") if part.split()]
-
-
-def _imports(source: bytes, package: str) -> set[str]:
-    """The package's modules a source imports (absolute imports of ``package.*``), each with its parents."""
-    code = re.sub(rb"#[^\n]*", b"", source).replace(b"\\\n", b" ")  # comments out, continued lines joined
+def _imports(source: bytes, package: str, module: str, is_package: bool) -> set[str]:
+    """The package's modules a source imports (absolute ``package.*`` imports and relative ones, anywhere in the
+    file), each with its parents. ``module`` is the source's own dotted name within the package."""
+    try:
+        tree = ast.parse(source)
+    except SyntaxError:
+        return set()
+    here = [package, *module.split(".")] if module else [package]
+    if not is_package:
+        here = here[:-1]
     names: set[str] = set()
-    for module, imported, plain in IMPORT_STATEMENT.findall(code):
-        if module:
-            names.add(module.decode())
-            names.update(f"{module.decode()}.{name}" for name in _names(imported))
-        else:
-            names.update(_names(plain))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = here[: len(here) - node.level + 1]
+                origin = ".".join([*base, node.module] if node.module else base)
+            else:
+                origin = node.module or ""
+            names.add(origin)
+            names.update(f"{origin}.{alias.name}" for alias in node.names)
     return package_modules(names, package)
 
 
@@ -71,16 +72,56 @@ def package_modules(names: set[str], package: str) -> set[str]:
 
 
 def _package(package_dir: Path) -> tuple[dict[str, Path], dict[str, bytes]]:
-    modules = {_module_name(package_dir, p): p for p in package_dir.rglob("*.py")}
-    return modules, {name: path.read_bytes() for name, path in modules.items()}
+    """The package's modules and their sources (a file that cannot be read, such as an editor's dangling lock
+    link, is no module)."""
+    modules, sources = {}, {}
+    for path in package_dir.rglob("*.py"):
+        try:
+            source = path.read_bytes()
+        except OSError:
+            continue
+        name = _module_name(package_dir, path)
+        modules[name], sources[name] = path, source
+    return modules, sources
 
 
-def _import_graph(modules: dict[str, Path], sources: dict[str, bytes], package: str) -> dict[str, set[str]]:
-    """Each module's imports of the package's modules (each source parsed once: parsing is most of the cost)."""
-    return {name: {dep for dep in _imports(source, package) if dep in modules} for name, source in sources.items()}
+class _ImportGraph:
+    """Each module's imports of the package's own modules, read with ``ast`` when first asked for. Parsing the
+    whole package took 0.6 s of every ``import quadcbf``, so each module's imports are remembered in
+    ``__pycache__`` under its source's SHA-256 and parsed again only when that source changes."""
+
+    def __init__(self, package_dir: Path, modules: dict[str, Path], sources: dict[str, bytes]) -> None:
+        self._dir, self._modules, self._sources = package_dir, modules, sources
+        self._path = package_dir / "__pycache__" / IMPORTS_NAME
+        self._remembered = _recorded(self._path)
+        self._parsed: dict[str, list] = {}
+        self._graph: dict[str, set[str]] = {}
+
+    def __getitem__(self, name: str) -> set[str]:
+        if name not in self._graph:
+            source = self._sources[name]
+            key = hashlib.sha256(source).hexdigest()
+            entry = self._remembered.get(name)
+            if isinstance(entry, list) and len(entry) == 2 and entry[0] == key:
+                deps = set(entry[1])
+            else:
+                deps = _imports(source, self._dir.name, name, self._modules[name].name == "__init__.py")
+                self._parsed[name] = [key, sorted(deps)]
+            self._graph[name] = {dep for dep in deps if dep in self._modules}
+        return self._graph[name]
+
+    def save(self) -> None:
+        """Remember what was parsed (best effort: a read-only package parses again next time)."""
+        if not self._parsed:
+            return
+        try:
+            self._path.parent.mkdir(exist_ok=True)
+            _write_json(self._path, {**self._remembered, **self._parsed})
+        except OSError:
+            pass
 
 
-def _closure(roots: list[str], graph: dict[str, set[str]]) -> set[str]:
+def _closure(roots: list[str], graph: _ImportGraph) -> set[str]:
     todo, seen = list(roots), set(roots)
     while todo:
         for name in graph[todo.pop()]:
@@ -94,14 +135,17 @@ def kernel_inputs(package_dir: Path = PACKAGE_DIR) -> list[Path]:
     """The modules a compiled kernel could depend on: those defining one, and what they import, transitively."""
     modules, sources = _package(package_dir)
     roots = [name for name, source in sources.items() if KERNEL_DECORATOR.search(source)]
-    return sorted(modules[name] for name in _closure(roots, _import_graph(modules, sources, package_dir.name)))
+    graph = _ImportGraph(package_dir, modules, sources)
+    inputs = sorted(modules[name] for name in _closure(roots, graph))
+    graph.save()
+    return inputs
 
 
 def module_digests(package_dir: Path = PACKAGE_DIR) -> dict[str, str]:
     """Per module defining a kernel: SHA-256 over the relative path and bytes of it and of everything it imports,
     transitively (what its cached kernels were compiled from)."""
     modules, sources = _package(package_dir)
-    graph = _import_graph(modules, sources, package_dir.name)
+    graph = _ImportGraph(package_dir, modules, sources)
     out = {}
     for name, source in sources.items():
         if not KERNEL_DECORATOR.search(source):
@@ -111,6 +155,7 @@ def module_digests(package_dir: Path = PACKAGE_DIR) -> dict[str, str]:
             digest.update(modules[dep].relative_to(package_dir).as_posix().encode())
             digest.update(sources[dep])
         out[name] = digest.hexdigest()
+    graph.save()
     return out
 
 
@@ -123,12 +168,23 @@ def sources_digest(package_dir: Path = PACKAGE_DIR) -> str:
     return digest.hexdigest()
 
 
-def _recorded(stamp: Path) -> dict[str, str]:
+def _recorded(path: Path) -> dict:
     try:
-        data = json.loads(stamp.read_text())
+        data = json.loads(path.read_text())
     except (OSError, ValueError):
         return {}
     return data if isinstance(data, dict) else {}
+
+
+def _write_json(path: Path, data: dict) -> None:
+    """Write atomically under a name no other process picks (processes sharing a checkout from containers can
+    have the same pid)."""
+    tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex}.tmp")
+    try:
+        tmp.write_text(json.dumps(data, indent=0, sort_keys=True) + "\n")
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def invalidate_stale_cache(package_dir: Path = PACKAGE_DIR, digests: dict[str, str] | None = None) -> int:
@@ -155,9 +211,7 @@ def invalidate_stale_cache(package_dir: Path = PACKAGE_DIR, digests: dict[str, s
                     cached.unlink(missing_ok=True)
                     removed += 1
         stamp.parent.mkdir(exist_ok=True)
-        tmp = stamp.with_name(f"{STAMP_NAME}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(current, indent=0, sort_keys=True) + "\n")
-        tmp.replace(stamp)
+        _write_json(stamp, current)
         return removed
     except OSError:
         return 0

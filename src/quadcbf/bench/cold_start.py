@@ -1,8 +1,8 @@
 """A fresh install's first flight: a copy of the package's sources without any numba cache (what a new clone
 or install holds), a new interpreter, ``import quadcbf`` (which unpacks the shipped prebuilt kernels when
 they fit this machine: kernel_bundle.py) and one 10 s C3BF mission, timed from the process's start to its
-exit. Without prebuilt kernels for this machine the copy compiles every kernel (minutes: docs/benchmarks.md),
-so the benchmark is skipped then rather than run."""
+exit. Without prebuilt kernels for this machine the copy compiles every kernel (minutes: docs/benchmarks.md):
+the full benchmark then times that compile, the quick one skips it."""
 
 from __future__ import annotations
 
@@ -45,14 +45,15 @@ def prebuilt_fits() -> str | None:
             f"CPU {target['cpu']}): a fresh copy would compile for minutes")
 
 
-def fresh_install_first_flight(flight_s: float = 10.0) -> dict:
-    """Wall seconds of a new process's whole first flight from a fresh copy of the sources, and its parts."""
+def fresh_install_first_flight(flight_s: float = 10.0, compile_allowed: bool = True) -> dict:
+    """Wall seconds of a new process's whole first flight from a fresh copy of the sources, and its parts.
+    Without prebuilt kernels that fit, the copy compiles them (minutes) unless ``compile_allowed`` is False."""
     reason = prebuilt_fits()
-    if reason is not None:
+    if reason is not None and not compile_allowed:
         return {"measured": False, "reason": reason}
     with tempfile.TemporaryDirectory(prefix="quadcbf-cold-") as tmp:
         shutil.copytree(PACKAGE_DIR, Path(tmp) / PACKAGE_DIR.name, ignore=shutil.ignore_patterns("__pycache__"))
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join([tmp, os.environ.get("PYTHONPATH", "")])}
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [tmp, os.environ.get("PYTHONPATH")]))}
         start = time.perf_counter()
         done = subprocess.run([sys.executable, "-c", CHILD, str(flight_s)], env=env, capture_output=True,
                               text=True, check=True)
@@ -60,6 +61,7 @@ def fresh_install_first_flight(flight_s: float = 10.0) -> dict:
     child = json.loads(done.stdout.strip().splitlines()[-1])
     if not child["package"].startswith(tmp):
         raise RuntimeError(f"the fresh copy's child imported {child['package']}, not the copy in {tmp}")
-    return {"measured": True, "reason": None, "wall_s": wall, "flight_s": flight_s, "import_s": child["import_s"],
+    return {"measured": True, "reason": None, "prebuilt": reason is None, "wall_s": wall, "flight_s": flight_s,
+            "import_s": child["import_s"],
             "first_flight_s": child["flight_s"], "fly_loaded_from_cache": child["cache_hits"] > 0,
             "fly_compiled": child["compiled"] > 0}

@@ -85,10 +85,11 @@ def _closed_loop(results: dict) -> list[str]:
     cold = results.get("cold_start") or {}
     if cold.get("measured"):
         how = "compiled" if cold["fly_compiled"] else "loaded from the prebuilt kernels"
+        unpacking = " (unpacking the prebuilt kernels)" if cold["prebuilt"] else " (no prebuilt kernels fit)"
         lines.append(f"A fresh install's first flight (a copy of the sources without numba's cache, a new process): "
-                     f"{cold['wall_s']:.2f} s wall, of which import {cold['import_s']:.2f} s (unpacking the prebuilt "
-                     f"kernels) and the first {cold['flight_s']:g} s C3BF flight {cold['first_flight_s']:.2f} s "
-                     f"(the flight loop {how}).")
+                     f"{cold['wall_s']:.2f} s wall, of which import {cold['import_s']:.2f} s{unpacking} and the "
+                     f"first {cold['flight_s']:g} s C3BF flight {cold['first_flight_s']:.2f} s (the flight loop "
+                     f"{how}).")
     elif cold:
         lines.append(f"A fresh install's first flight: not measured ({cold['reason']}).")
     if "in_loop_filter_us" in e:

@@ -232,7 +232,7 @@ def run_benchmarks(quick: bool = False, paper_command: Callable[[], object] | No
     results: dict = {"schema": SCHEMA, "quick": bool(quick), "machine": machine_info(), "plan": asdict(plan)}
     results["closed_loop"] = _closed_loop(run, plan)
     run.say("cold start: a fresh copy of the sources, a new process, its first C3BF flight")
-    results["cold_start"] = fresh_install_first_flight(plan.flight_s)
+    results["cold_start"] = fresh_install_first_flight(plan.flight_s, compile_allowed=not quick)
     if not results["cold_start"]["measured"]:
         run.skip("cold_start", None, results["cold_start"]["reason"])
     results["filter"] = _filter(run, plan)
