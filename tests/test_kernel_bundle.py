@@ -133,9 +133,7 @@ def flip_bytes(archive: Path) -> None:
     lambda manifest, archive: archive.write_bytes(archive.read_bytes()[: len(archive.read_bytes()) // 2]),
     lambda manifest, archive: manifest["sha256"].update(dict.fromkeys(manifest["sha256"], "0" * 64)),
     lambda manifest, archive: manifest.update(modules=[]),
-    lambda manifest, archive: manifest["modules"]["sub.kernel"].update(files=["x"]),
-    lambda manifest, archive: manifest.pop("sha256"),
-], ids=["zeroed bytes", "truncated", "other hashes", "modules a list", "files a list", "no hashes"])
+], ids=["zeroed bytes", "truncated", "other hashes", "modules a list"])
 def test_a_damaged_bundle_writes_nothing_and_never_raises(toy_bundle, tmp_path, damage):
     package, bundle_dir = toy_bundle
     copy = fresh_copy(package, tmp_path)
@@ -224,3 +222,51 @@ def test_import_unpacks_the_shipped_kernels_into_a_fresh_copy_unless_told_not_to
             pytest.skip("no shipped bundle is for this machine")
         else:
             assert any(name.startswith("loop.fly-") for name in unpacked) and len(unpacked) > 100
+
+
+def test_without_hard_links_the_kernels_still_unpack(toy_bundle, tmp_path, monkeypatch):
+    package, bundle_dir = toy_bundle
+    copy = fresh_copy(package, tmp_path)
+
+    def no_links(src, dst):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(kernel_bundle.os, "link", no_links)
+    assert install(bundle_dir, copy) == 4
+    monkeypatch.undo()
+    assert call_kernel(copy) == {"value": 4.0, "hits": 2, "misses": 0}
+    assert not list(copy.rglob("*.tmp"))
+
+
+def test_a_failed_unpack_is_remembered_and_not_tried_on_every_import(toy_bundle, tmp_path, monkeypatch):
+    package, bundle_dir = toy_bundle
+    last = max(json.loads(next(bundle_dir.glob("*.json")).read_text())["sha256"])
+    damaged = damaged_copy(bundle_dir, tmp_path, lambda manifest, _: manifest["sha256"].update({last: "0" * 64}))
+    copy = fresh_copy(package, tmp_path)
+    assert install(damaged, copy) == 0 and cache_files(copy) == []  # only the last member's hash is wrong
+    assert (copy / "__pycache__" / kernel_bundle.FAILED_NAME).is_file()
+    tried = []
+    monkeypatch.setattr(kernel_bundle, "_unpack", lambda *args: tried.append(args) or 0)
+    assert install(damaged, copy) == 0 and tried == []
+    assert install(bundle_dir, copy) == 0 and len(tried) == 1  # another manifest is tried
+
+
+def test_nothing_is_unpacked_where_numba_keeps_its_cache_elsewhere(toy_bundle, tmp_path, monkeypatch):
+    package, bundle_dir = toy_bundle
+    copy = fresh_copy(package, tmp_path)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba-cache"))
+    assert install(bundle_dir, copy) == 0 and cache_files(copy) == []
+
+
+@pytest.mark.parametrize("damage", [
+    lambda manifest: manifest.update(modules=[]),
+    lambda manifest: manifest["modules"]["sub.kernel"].update(files=["x"]),
+    lambda manifest: manifest.pop("sha256"),
+    lambda manifest: manifest["machine"].pop("numpy"),
+    lambda manifest: manifest["modules"]["sub.kernel"]["files"].update({"sub/__pycache__/kernel.h.nbi\n": []}),
+], ids=["modules a list", "files a list", "no hashes", "no numpy", "a name with a newline"])
+def test_a_malformed_manifest_is_no_bundle(toy_bundle, tmp_path, damage):
+    _, bundle_dir = toy_bundle
+    damaged = damaged_copy(bundle_dir, tmp_path, lambda manifest, _: damage(manifest))
+    assert kernel_bundle.shipped_manifests(damaged) == []
+    assert kernel_bundle.status(damaged)[-1] == f"no prebuilt kernels shipped in {damaged}"

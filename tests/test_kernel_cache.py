@@ -119,12 +119,12 @@ def test_imports_are_remembered_per_source_and_read_again_when_it_changes(tmp_pa
     (tmp_path / "constants.py").write_text("GRAVITY = 9.81\n")
     first = module_digests(tmp_path)
     remembered = json.loads((tmp_path / "__pycache__" / IMPORTS_NAME).read_text())
-    assert remembered["sub.kernel"][1] == []
+    assert remembered["files"]["sub/kernel.py"][1] == []
     (tmp_path / "sub" / "kernel.py").write_text(kernel_source(tmp_path, 1, "constants"))
     second = module_digests(tmp_path)
     assert second["sub.kernel"] != first["sub.kernel"]
     remembered = json.loads((tmp_path / "__pycache__" / IMPORTS_NAME).read_text())
-    assert remembered["sub.kernel"][1] == ["constants", "constants.GRAVITY"]
+    assert remembered["files"]["sub/kernel.py"][1] == ["constants", "constants.GRAVITY"]
     (tmp_path / "constants.py").write_text("GRAVITY = 9.80665\n")  # the remembered import still counts
     assert module_digests(tmp_path)["sub.kernel"] != second["sub.kernel"]
 
@@ -135,3 +135,32 @@ def test_an_unreadable_file_is_no_module(tmp_path):
     (tmp_path / "sub" / ".#kernel.py").symlink_to(tmp_path / "nowhere")  # an editor's lock link
     assert module_digests(tmp_path) == before
     assert invalidate_stale_cache(tmp_path) >= 0
+
+
+def test_a_damaged_imports_file_is_read_again_and_the_guard_still_drops_stale_kernels(tmp_path):
+    index, _ = fake_package(tmp_path)
+    clean = module_digests(tmp_path)
+    invalidate_stale_cache(tmp_path)
+    remembered = tmp_path / "__pycache__" / IMPORTS_NAME
+    for damage in ({"format": 1, "files": {"sub/kernel.py": [json.loads(remembered.read_text())["files"]
+                                                              ["sub/kernel.py"][0], 5]}},
+                   {"format": 1, "files": {"sub/kernel.py": None}}, {"format": 99, "files": {}}, [1, 2]):
+        remembered.write_text(json.dumps(damage))
+        assert module_digests(tmp_path) == clean
+    index.write_bytes(b"index")
+    remembered.write_text("{not json")
+    (tmp_path / "sub" / "kernel.py").write_text(kernel_source(tmp_path, 7))
+    assert invalidate_stale_cache(tmp_path) == 1 and not index.exists()
+
+
+def test_remembered_imports_are_used_without_parsing(tmp_path, monkeypatch):
+    import quadcbf.kernel_cache
+
+    fake_package(tmp_path)
+    first = module_digests(tmp_path)
+
+    def no_parsing(*args):
+        raise AssertionError("parsed a module whose imports were remembered")
+
+    monkeypatch.setattr(quadcbf.kernel_cache, "_imports", no_parsing)
+    assert module_digests(tmp_path) == first

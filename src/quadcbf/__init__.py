@@ -6,6 +6,7 @@ Conventions: SI units, world frame ENU (z up), body frame FLU.
 """
 
 import os
+import warnings
 
 from quadcbf import kernel_bundle
 from quadcbf.kernel_cache import invalidate_stale_cache, module_digests
@@ -19,7 +20,9 @@ def _prepare_kernel_cache() -> None:
     Best effort: neither may keep the package from importing."""
     try:
         digests = module_digests()
-    except Exception:
+    except Exception as exc:
+        warnings.warn(f"quadcbf could not check its cached kernels against its sources ({exc!r}); if a kernel "
+                      f"misbehaves, delete the __pycache__ folders under {kernel_bundle.PACKAGE_DIR}", stacklevel=2)
         return
     invalidate_stale_cache(digests=digests)
     if os.environ.get("QUADCBF_PREBUILT_KERNELS", "1") != "0":

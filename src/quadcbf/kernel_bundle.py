@@ -33,8 +33,10 @@ from quadcbf.kernel_cache import PACKAGE_DIR, STAMP_NAME, module_digests
 
 BUNDLE_DIR = PACKAGE_DIR / "prebuilt_kernels"
 FORMAT = 2
-MEMBER = re.compile(r"^(?:[A-Za-z_][\w]*/)*__pycache__/[\w.\-]+\.nb[ic]$")
+MEMBER = re.compile(r"(?:[A-Za-z_]\w*/)*__pycache__/[\w.\-]+\.nb[ic]")
 """A bundle member: a numba index or data file in a ``__pycache__`` folder of the package, nothing else."""
+FAILED_NAME = "quadcbf-prebuilt-failed.json"
+"""Beside the cache: the manifests whose bundle could not be unpacked here (not tried again)."""
 MACHINE_KEYS = ("numba", "llvmlite", "numpy", "python", "triple", "cpu", "features")
 
 
@@ -166,30 +168,36 @@ def build(out_dir: Path = BUNDLE_DIR, package_dir: Path = PACKAGE_DIR) -> Path:
     return bundle
 
 
-def _temporary(path: Path, data: bytes) -> Path:
-    """The data in a new file beside ``path``, under a name no other process picks."""
-    tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex[:16]}.tmp")
-    tmp.write_bytes(data)
-    return tmp
+def _temporary_name(path: Path) -> Path:
+    """A name beside ``path`` that no other process picks (processes in containers can share a pid)."""
+    return path.with_name(f"{path.name}.{uuid.uuid4().hex[:16]}.tmp")
 
 
 def _replace(path: Path, data: bytes) -> None:
-    tmp = _temporary(path, data)
+    tmp = _temporary_name(path)
     try:
+        tmp.write_bytes(data)
         tmp.replace(path)
     finally:
-        tmp.unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)  # a write that failed half-way leaves nothing behind
 
 
 def _create(path: Path, data: bytes) -> bool:
-    """Write a file whole or not at all, only if it does not exist yet (a hard link fails on an existing
-    name); False if another process got there first."""
-    tmp = _temporary(path, data)
+    """Write a file whole or not at all, only if it does not exist yet (a hard link of the finished temporary
+    fails on an existing name); False if another process got there first. On a file system without hard
+    links the name is taken if it is still free and the file replaced whole."""
+    tmp = _temporary_name(path)
     try:
-        os.link(tmp, path)
+        tmp.write_bytes(data)
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            return False
+        except OSError:
+            if path.exists():
+                return False
+            tmp.replace(path)
         return True
-    except FileExistsError:
-        return False
     finally:
         tmp.unlink(missing_ok=True)
 
@@ -210,7 +218,7 @@ def _well_formed(manifest: object) -> bool:
             if not isinstance(data, list):
                 return False
             for member in (index, *data):
-                if not (isinstance(member, str) and MEMBER.match(member) and isinstance(hashes.get(member), str)):
+                if not (isinstance(member, str) and MEMBER.fullmatch(member) and isinstance(hashes.get(member), str)):
                     return False
     return True
 
@@ -268,17 +276,45 @@ def install(bundle_dir: Path = BUNDLE_DIR, package_dir: Path = PACKAGE_DIR,
         if not manifests:
             return 0
         digests = module_digests(package_dir) if digests is None else digests
+        failed = _failed(package_dir)
         here: dict[str, str] | None = None
         for path, manifest in manifests:
             functions = missing_functions(manifest, digests, package_dir)
-            if not functions or not _writable(package_dir, functions) or _surely_another_machine(manifest["machine"]):
+            if (not functions or _fingerprint(path) in failed or not _writable(package_dir, functions)
+                    or _surely_another_machine(manifest["machine"])):
                 continue
             here = here or machine()
             if manifest["machine"] == here:
-                return _unpack(bundle_of(path), manifest["sha256"], functions, package_dir)
+                try:
+                    return _unpack(bundle_of(path), manifest["sha256"], functions, package_dir)
+                except Exception:
+                    _remember_failure(package_dir, path)  # tried once, not on every import
+                    raise
         return 0
     except Exception:  # never let the prebuilt kernels break an import: they are an optimisation
         return 0
+
+
+def _fingerprint(manifest: Path) -> str:
+    return hashlib.sha256(manifest.read_bytes()).hexdigest()
+
+
+def _failed(package_dir: Path) -> set[str]:
+    """The manifests (by content hash) whose bundle failed to unpack here before."""
+    try:
+        failed = json.loads((package_dir / "__pycache__" / FAILED_NAME).read_text())
+    except (OSError, ValueError):
+        return set()
+    return {f for f in failed if isinstance(f, str)} if isinstance(failed, list) else set()
+
+
+def _remember_failure(package_dir: Path, manifest: Path) -> None:
+    try:
+        path = package_dir / "__pycache__" / FAILED_NAME
+        path.parent.mkdir(exist_ok=True)
+        _replace(path, json.dumps(sorted(_failed(package_dir) | {_fingerprint(manifest)})).encode())
+    except OSError:
+        pass
 
 
 def _unpack(bundle: Path, hashes: dict[str, str], functions: list[tuple[str, list[str]]], package_dir: Path) -> int:
@@ -296,10 +332,10 @@ def _unpack(bundle: Path, hashes: dict[str, str], functions: list[tuple[str, lis
                 blobs[info.name] = blob
                 if len(blobs) == len(wanted):
                     break
+    if len(blobs) != len(wanted):
+        raise ValueError(f"{bundle}: {sorted(wanted - set(blobs))[:3]} missing from the archive")
     written = 0
     for index, data in functions:
-        if not all(member in blobs for member in (index, *data)):
-            continue
         (package_dir / index).parent.mkdir(parents=True, exist_ok=True)
         created = [_create(package_dir / member, blobs[member]) for member in data]
         written += sum(created)

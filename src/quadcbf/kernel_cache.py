@@ -26,6 +26,8 @@ from pathlib import Path
 PACKAGE_DIR = Path(__file__).resolve().parent
 STAMP_NAME = "quadcbf-kernels.sha256"
 IMPORTS_NAME = "quadcbf-imports.json"
+IMPORTS_FORMAT = 1
+"""The version of ``_imports``' reading that the remembered imports come from (raise it when that changes)."""
 CACHE_SUFFIXES = (".nbi", ".nbc")
 KERNEL_DECORATOR = re.compile(rb"^\s*@(numba\.)?(njit|jit|intrinsic|vectorize|guvectorize|overload)\b", re.M)
 """A line that makes the function below it a compiled kernel (or a numba extension)."""
@@ -52,7 +54,7 @@ def _imports(source: bytes, package: str, module: str, is_package: bool) -> set[
             names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
             if node.level:
-                base = here[: len(here) - node.level + 1]
+                base = here[: max(0, len(here) - node.level + 1)]
                 origin = ".".join([*base, node.module] if node.module else base)
             else:
                 origin = node.module or ""
@@ -87,26 +89,34 @@ def _package(package_dir: Path) -> tuple[dict[str, Path], dict[str, bytes]]:
 
 class _ImportGraph:
     """Each module's imports of the package's own modules, read with ``ast`` when first asked for. Parsing the
-    whole package took 0.6 s of every ``import quadcbf``, so each module's imports are remembered in
-    ``__pycache__`` under its source's SHA-256 and parsed again only when that source changes."""
+    whole package took 0.6 s of every ``import quadcbf``, so each file's imports are remembered in
+    ``__pycache__`` under its relative path and its source's SHA-256 (a version of this reading beside them),
+    and parsed again only when that source changes; an entry of any other shape is parsed again too."""
 
     def __init__(self, package_dir: Path, modules: dict[str, Path], sources: dict[str, bytes]) -> None:
         self._dir, self._modules, self._sources = package_dir, modules, sources
         self._path = package_dir / "__pycache__" / IMPORTS_NAME
-        self._remembered = _recorded(self._path)
+        recorded = _recorded(self._path)
+        entries = recorded.get("files") if recorded.get("format") == IMPORTS_FORMAT else None
+        self._remembered: dict = entries if isinstance(entries, dict) else {}
         self._parsed: dict[str, list] = {}
         self._graph: dict[str, set[str]] = {}
 
+    def _remembered_imports(self, file: str, key: str) -> set[str] | None:
+        entry = self._remembered.get(file)
+        if (isinstance(entry, list) and len(entry) == 2 and entry[0] == key and isinstance(entry[1], list)
+                and all(isinstance(dep, str) for dep in entry[1])):
+            return set(entry[1])
+        return None
+
     def __getitem__(self, name: str) -> set[str]:
         if name not in self._graph:
-            source = self._sources[name]
-            key = hashlib.sha256(source).hexdigest()
-            entry = self._remembered.get(name)
-            if isinstance(entry, list) and len(entry) == 2 and entry[0] == key:
-                deps = set(entry[1])
-            else:
-                deps = _imports(source, self._dir.name, name, self._modules[name].name == "__init__.py")
-                self._parsed[name] = [key, sorted(deps)]
+            source, path = self._sources[name], self._modules[name]
+            file, key = path.relative_to(self._dir).as_posix(), hashlib.sha256(source).hexdigest()
+            deps = self._remembered_imports(file, key)
+            if deps is None:
+                deps = _imports(source, self._dir.name, name, path.name == "__init__.py")
+                self._parsed[file] = [key, sorted(deps)]
             self._graph[name] = {dep for dep in deps if dep in self._modules}
         return self._graph[name]
 
@@ -116,7 +126,7 @@ class _ImportGraph:
             return
         try:
             self._path.parent.mkdir(exist_ok=True)
-            _write_json(self._path, {**self._remembered, **self._parsed})
+            _write_json(self._path, {"format": IMPORTS_FORMAT, "files": {**self._remembered, **self._parsed}})
         except OSError:
             pass
 
@@ -184,7 +194,7 @@ def _write_json(path: Path, data: dict) -> None:
         tmp.write_text(json.dumps(data, indent=0, sort_keys=True) + "\n")
         tmp.replace(path)
     finally:
-        tmp.unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)  # a write that failed half-way leaves nothing behind
 
 
 def invalidate_stale_cache(package_dir: Path = PACKAGE_DIR, digests: dict[str, str] | None = None) -> int:
@@ -205,7 +215,9 @@ def invalidate_stale_cache(package_dir: Path = PACKAGE_DIR, digests: dict[str, s
         modules = {_module_name(package_dir, p): p for p in package_dir.rglob("*.py")}
         removed = 0
         for name in stale:
-            path = modules[name]
+            path = modules.get(name)
+            if path is None:  # removed since the digests were taken (a checkout running meanwhile)
+                continue
             for cached in (path.parent / "__pycache__").glob(f"{path.stem}.*"):
                 if cached.suffix in CACHE_SUFFIXES:
                     cached.unlink(missing_ok=True)
