@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import click
 import pytest
 from click.testing import CliRunner
 
@@ -165,11 +166,14 @@ def test_option_values_click_refuses_print_its_error_with_usage(tmp_path, no_fly
 
 
 def test_help_shows_every_command_description_whole():
-    listing = CliRunner().invoke(main, ["--help"]).output
-    for name, command in main.commands.items():
-        text = command.get_short_help_str(limit=45)
-        assert not text.endswith("...") and len(text) <= 45, name
-        assert re.search(rf"^  {re.escape(name)} +{re.escape(text)}$", listing, re.M), name
+    groups = [([], main), *(([name], command) for name, command in main.commands.items()
+                            if isinstance(command, click.Group))]
+    for path, group in groups:
+        listing = CliRunner().invoke(main, [*path, "--help"]).output
+        for name, command in group.commands.items():
+            text = command.get_short_help_str(limit=45)
+            assert not text.endswith("...") and len(text) <= 45, (*path, name)
+            assert re.search(rf"^  {re.escape(name)} +{re.escape(text)}$", listing, re.M), (*path, name)
 
 
 @pytest.fixture

@@ -14,11 +14,11 @@ from quadcbf.kernel_bundle import BUNDLE_DIR
 @click.group("kernels", short_help="Prebuilt compiled kernels: status, build.")
 def kernels() -> None:
     """numba's compiled kernels, shipped prebuilt so that a fresh install's first flight loads machine code
-    instead of compiling it (about 2 minutes). `import quadcbf` unpacks the bundle that matches this numba,
-    Python and CPU; anything else compiles as before."""
+    instead of compiling it (about 2 minutes). `import quadcbf` unpacks the bundle that fits this numba,
+    llvmlite, numpy, Python and CPU; anything else compiles as before."""
 
 
-@kernels.command("status")
+@kernels.command("status", short_help="Whether a shipped bundle fits this machine.")
 def kernels_status() -> None:
     """Print this machine's key, the shipped bundles and whether one matches."""
     from quadcbf.kernel_bundle import status
@@ -27,7 +27,7 @@ def kernels_status() -> None:
         click.echo(line)
 
 
-@kernels.command("build")
+@kernels.command("build", short_help="Pack the current kernel cache into a bundle.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help=f"Folder to write the bundle and its manifest into [default: {BUNDLE_DIR}, where "
                    "`import quadcbf` looks].")
