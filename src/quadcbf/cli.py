@@ -43,7 +43,8 @@ LOST_POSITION_ERROR_M = 1.0
 """A final position error above this means the vehicle did not track the mission."""
 LOST_TILT_DEG = 90.0
 """So does tilting past this (upside down), at any time of the flight."""
-COMPILE_NOTICE = "compiling the flight kernels once (about 2 minutes; cached afterwards)"
+COMPILE_NOTICE = ("compiling the flight kernels once (about 2 minutes; cached afterwards; `quadcbf kernels status` "
+                  "says whether prebuilt ones fit this machine)")
 
 
 def _fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
