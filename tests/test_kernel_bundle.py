@@ -235,7 +235,7 @@ def test_without_hard_links_the_kernels_still_unpack(toy_bundle, tmp_path, monke
     assert install(bundle_dir, copy) == 4
     monkeypatch.undo()
     assert call_kernel(copy) == {"value": 4.0, "hits": 2, "misses": 0}
-    assert not list(copy.rglob("*.tmp"))
+    assert not list(copy.rglob("*quadcbf-tmp*"))
 
 
 def test_a_failed_unpack_is_remembered_and_not_tried_on_every_import(toy_bundle, tmp_path, monkeypatch):

@@ -25,11 +25,11 @@ import pickle
 import re
 import sys
 import tarfile
-import uuid
 from datetime import datetime, timezone
 from pathlib import Path
 
-from quadcbf.kernel_cache import PACKAGE_DIR, STAMP_NAME, module_digests
+from quadcbf.atomic_files import atomic_path, temporary_name
+from quadcbf.kernel_cache import PACKAGE_DIR, module_digests, module_paths, recorded_digests
 
 BUNDLE_DIR = PACKAGE_DIR / "prebuilt_kernels"
 FORMAT = 2
@@ -107,23 +107,19 @@ def _valid_index(index: Path, source: Path, built_for: dict[str, str]) -> list[s
     return sorted(overloads.values())
 
 
-def cached_kernels(package_dir: Path = PACKAGE_DIR, built_for: dict[str, str] | None = None
-                   ) -> dict[str, dict[str, list[str]]]:
+def cached_kernels(package_dir: Path = PACKAGE_DIR, built_for: dict[str, str] | None = None,
+                   digests: dict[str, str] | None = None) -> dict[str, dict[str, list[str]]]:
     """Per kernel module whose cache is current (``kernel_cache``'s stamp records its present digest): each
-    index file (relative to the package) with its data files."""
+    index file (relative to the package) with its data files. ``digests``: the package's module_digests,
+    when the caller has them already."""
     built_for = built_for or machine()
-    digests = module_digests(package_dir)
-    try:
-        recorded = json.loads((package_dir / "__pycache__" / STAMP_NAME).read_text())
-    except (OSError, ValueError):
-        recorded = {}
+    digests = module_digests(package_dir) if digests is None else digests
+    recorded, paths = recorded_digests(package_dir), module_paths(package_dir)
     out: dict[str, dict[str, list[str]]] = {}
     for name, digest in digests.items():
-        if recorded.get(name) != digest:
+        if recorded.get(name) != digest or name not in paths:
             continue
-        source = package_dir.joinpath(*name.split(".")).with_suffix(".py")
-        if not source.exists():
-            source = package_dir.joinpath(*name.split("."), "__init__.py")
+        source = paths[name]
         files = {}
         for index in sorted((source.parent / "__pycache__").glob(f"{source.stem}.*.nbi")):
             data = _valid_index(index, source, built_for)
@@ -147,11 +143,10 @@ def _normalised(info: tarfile.TarInfo) -> tarfile.TarInfo:
 def build(out_dir: Path = BUNDLE_DIR, package_dir: Path = PACKAGE_DIR) -> Path:
     """Pack every current cached kernel of the package into ``out_dir`` (bundle and manifest, each written
     atomically) and return the bundle's path. Raises ValueError when nothing is cached."""
-    built_for = machine()
-    kernels = cached_kernels(package_dir, built_for)
+    built_for, digests = machine(), module_digests(package_dir)
+    kernels = cached_kernels(package_dir, built_for, digests)
     if not kernels:
         raise ValueError(f"{package_dir}: no current compiled kernels in its __pycache__ folders to pack")
-    digests = module_digests(package_dir)
     members = sorted(m for files in kernels.values() for index, data in files.items() for m in (index, *data))
     buffer = io.BytesIO()
     with tarfile.open(fileobj=buffer, mode="w:xz", preset=6) as tar:
@@ -168,25 +163,16 @@ def build(out_dir: Path = BUNDLE_DIR, package_dir: Path = PACKAGE_DIR) -> Path:
     return bundle
 
 
-def _temporary_name(path: Path) -> Path:
-    """A name beside ``path`` that no other process picks (processes in containers can share a pid)."""
-    return path.with_name(f"{path.name}.{uuid.uuid4().hex[:16]}.tmp")
-
-
 def _replace(path: Path, data: bytes) -> None:
-    tmp = _temporary_name(path)
-    try:
+    with atomic_path(path) as tmp:
         tmp.write_bytes(data)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)  # a write that failed half-way leaves nothing behind
 
 
 def _create(path: Path, data: bytes) -> bool:
     """Write a file whole or not at all, only if it does not exist yet (a hard link of the finished temporary
     fails on an existing name); False if another process got there first. On a file system without hard
     links the name is taken if it is still free and the file replaced whole."""
-    tmp = _temporary_name(path)
+    tmp = temporary_name(path)
     try:
         tmp.write_bytes(data)
         try:

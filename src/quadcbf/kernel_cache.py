@@ -20,8 +20,9 @@ import ast
 import hashlib
 import json
 import re
-import uuid
 from pathlib import Path
+
+from quadcbf.atomic_files import write_text_atomic
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 STAMP_NAME = "quadcbf-kernels.sha256"
@@ -187,14 +188,17 @@ def _recorded(path: Path) -> dict:
 
 
 def _write_json(path: Path, data: dict) -> None:
-    """Write atomically under a name no other process picks (processes sharing a checkout from containers can
-    have the same pid)."""
-    tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex}.tmp")
-    try:
-        tmp.write_text(json.dumps(data, indent=0, sort_keys=True) + "\n")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)  # a write that failed half-way leaves nothing behind
+    write_text_atomic(path, json.dumps(data, indent=0, sort_keys=True) + "\n")
+
+
+def recorded_digests(package_dir: Path = PACKAGE_DIR) -> dict[str, str]:
+    """The module digests the stamp beside the cache records: those of the sources its kernels came from."""
+    return _recorded(package_dir / "__pycache__" / STAMP_NAME)
+
+
+def module_paths(package_dir: Path = PACKAGE_DIR) -> dict[str, Path]:
+    """Each module of the package (dotted name within it) and its file."""
+    return {_module_name(package_dir, p): p for p in package_dir.rglob("*.py")}
 
 
 def invalidate_stale_cache(package_dir: Path = PACKAGE_DIR, digests: dict[str, str] | None = None) -> int:
@@ -208,11 +212,11 @@ def invalidate_stale_cache(package_dir: Path = PACKAGE_DIR, digests: dict[str, s
     stamp = package_dir / "__pycache__" / STAMP_NAME
     try:
         current = module_digests(package_dir) if digests is None else digests
-        recorded = _recorded(stamp)
+        recorded = recorded_digests(package_dir)
         stale = [name for name, digest in current.items() if recorded.get(name) != digest]
         if not stale:
             return 0
-        modules = {_module_name(package_dir, p): p for p in package_dir.rglob("*.py")}
+        modules = module_paths(package_dir)
         removed = 0
         for name in stale:
             path = modules.get(name)
