@@ -153,3 +153,29 @@ def test_a_non_finite_piece_is_refused_with_its_segment_start(monkeypatch):
     with pytest.raises(InputError, match=rf"setup: the trajectory gives a non-finite reference at t = "
                                          rf"{good.breaks[1]:.3f} s"):
         simulate(_scenario(trajectory))
+
+
+@pytest.mark.parametrize("filter_name", ["none", "c3bf", "distance", "c3bf-rotor"])
+def test_the_unused_filter_workspace_is_shared_untouched_and_changes_nothing(monkeypatch, filter_name):
+    """A flight makes only the workspace of the filter level it flies; the other is the process's shared
+    zero-obstacle pair, which no loop writes. The flight is the same, bit for bit, as one given its own
+    workspaces for both levels."""
+    from quadcbf.safety.workspace import rotor_work, velocity_work
+
+    scenario = _scenario(MinimumSnap([[0.0, 0.0, 1.0], [3.0, 0.0, 1.0]], speed_m_s=1.5), filter_name)
+    shared = simulate(scenario)
+    unused_velocity, unused_rotor = inputs._UNUSED_FILTER_WORK[0]
+    before = [np.array(a, copy=True) for a in (*unused_velocity[:-1], *unused_rotor[:-1])]
+    fp, _ = inputs.scenario_filter_params(scenario)
+    velocity, rotor = inputs.filter_work(len(scenario.obstacles), fp, scenario.vehicle.arrays())
+    assert (velocity is unused_velocity) == (filter_name in ("none", "c3bf-rotor"))
+    assert (rotor is unused_rotor) == (filter_name != "c3bf-rotor")
+    simulate(scenario)
+    after = [*unused_velocity[:-1], *unused_rotor[:-1]]
+    assert all(np.array_equal(a, b) for a, b in zip(before, after, strict=True))
+    assert not np.any(unused_velocity.u) and not np.any(unused_rotor.f)  # no loop wrote a command into them
+
+    monkeypatch.setattr(inputs, "filter_work", lambda m, fp, veh: (velocity_work(m, fp), rotor_work(m, fp, veh)))
+    own = simulate(scenario)
+    for name in ("state", "command", "barrier", "active", "flags"):
+        assert np.array_equal(getattr(shared, name), getattr(own, name), equal_nan=True), name

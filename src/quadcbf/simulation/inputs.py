@@ -15,7 +15,7 @@ from quadcbf.disturbances.pushes import pack_pushes
 from quadcbf.dynamics.rigid_body import no_forcing, rk4_scratch
 from quadcbf.dynamics.state import STATE_SIZE, initial_state
 from quadcbf.random_streams import STREAM_OBSTACLE_ERROR, normal
-from quadcbf.safety.config import FILTER_KINDS, SafetyConfig
+from quadcbf.safety.config import FILTER_KINDS, KIND_C3BF_ROTOR, KIND_NONE, SafetyConfig
 from quadcbf.safety.filters import SafetyFilter, make_filter
 from quadcbf.safety.ground import WorldConfig
 from quadcbf.safety.kernel import N_FLAGS, FilterParams
@@ -160,6 +160,25 @@ def flight_buffers(n_ticks: int, n_obstacles: int, filtered: bool) -> FlightBuff
                          np.zeros(n_ticks, dtype=np.int64), np.empty((n_ticks, 3)))
 
 
+_UNUSED_FILTER_WORK: list = []
+"""The zero-obstacle (VelocityWork, RotorWork) pair of this process, made once: what a flight holds for the filter
+level it does not fly (the loop never touches it), so that a flight makes one workspace, not two (each is an
+njit call from Python, ~30 us of the set-up)."""
+
+
+def filter_work(m: int, fp: FilterParams, vehicle) -> tuple:
+    """(VelocityWork, RotorWork) of a flight of m obstacles: the level ``fp.kind`` flies sized for it, the other
+    (and both without a filter) the shared unused pair."""
+    if not _UNUSED_FILTER_WORK:
+        _UNUSED_FILTER_WORK.append((velocity_work(0, fp), rotor_work(0, fp, vehicle)))
+    unused_velocity, unused_rotor = _UNUSED_FILTER_WORK[0]
+    if fp.kind == KIND_NONE:
+        return unused_velocity, unused_rotor
+    if fp.kind == KIND_C3BF_ROTOR:
+        return unused_velocity, rotor_work(m, fp, vehicle)
+    return velocity_work(m, fp), unused_rotor
+
+
 def flight_records(scenario: Scenario, filtered: bool, streamed: bool = False,
                    settings: tuple[FilterParams, RobustBounds] | None = None,
                    ) -> tuple[FlightInputs, FlightWork, FlightBuffers]:
@@ -190,8 +209,7 @@ def flight_records(scenario: Scenario, filtered: bool, streamed: bool = False,
     known = np.full(len(obstacles), math.isinf(scenario.sensing.detection_range_m), dtype=np.bool_)
     work = FlightWork(new_state(x0[0:3]), delay_buffer(delay, inputs.substeps), no_forcing(), known,
                       np.zeros(STATE_SIZE), np.zeros(3), turbulence_state(), np.zeros(3), workspace_array(),
-                      rk4_scratch(), np.zeros(4), np.zeros(4), np.zeros(4), velocity_work(len(obstacles), fp),
-                      rotor_work(len(obstacles), fp, inputs.vehicle))
+                      rk4_scratch(), np.zeros(4), np.zeros(4), np.zeros(4), *filter_work(len(obstacles), fp, vehicle))
     turbulence_reset(work.turbulence, inputs.turbulence, inputs.wind_seed)
     estimator_reset(work.estimator[0], inputs.estimator, x0)
     return inputs, work, log
